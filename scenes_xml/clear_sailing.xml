@@ -1,26 +1,37 @@
 <scene version="3.0.0">
-    <!-- Clear Sailing (NVIDIA 2004): 45 Gerstner waves on a 150x150 grid tessellated in
-         eye space (Johanson's projected grid), shaded with the real-time Fresnel blend of
-         sky reflection, sun and a constant up-welling colour (ocean_water).
-         World frame: z up, metres.  The path-traced counterpart with the same camera,
-         sky and waves is clear_sailing_reference.xml.
-         The ship (id="ship") is an instance: mi.traverse exposes ship.to_world, which the
-         boat simulation (mi_gems.sim, issue 8) sets every frame; the hull's local frame
-         has its keel-centre at the origin, x along the beam, y along the length, z up.
-         upwelling: the body reflectance calibrated against the reference's water medium
-         (validation/case_ocean.py, calibrated_upwelling(): flat water seen from above).
-         mi-gems render scenes_xml/clear_sailing.xml -D time=30 -D tessellation=uniform -->
+    <!-- Clear Sailing (NVIDIA 2004): the open sea under a 10 m/s wind, a ship, the sun
+         about 26 degrees above the horizon ahead of the camera.  The real-time
+         approximation: 45 Gerstner waves sampled from a Pierson-Moskowitz spectrum on a
+         150x150 grid tessellated in eye space (Johanson's projected grid, anti-aliased:
+         waves the far rows cannot carry become shading roughness), shaded with the
+         talk's Fresnel blend of sky and sun reflection and a constant up-welling colour
+         (ocean_water), Jacobian foam on the crests, and the ship's reflection looked up
+         in a 2-D copy of the ship (sky) and its depth map from the sun (sun glitter).
+         The path-traced counterpart with the same camera, sky, waves, foam and ship is
+         clear_sailing_reference.xml.
+
+         upwelling, exponent: calibrated against the reference's water medium on
+         calibration views apart from the views the validation reports on
+         (validation/case_ocean.py; `mi-gems validate --case ocean_calibration`).
+         World frame: z up, metres.  Switches (-D): reflection=traced (path-trace the
+         reflections), foam=false, wind_speed, wind_direction, seed, time, tessellation,
+         resolution, fresnel, exponent, upwelling, sun_scale=0 (sky only), cam_z,
+         target_y.
+         mi-gems render scenes_xml/clear_sailing.xml -o clear_sailing.exr -->
     <default name="spp" value="16"/>
-    <default name="width" value="160"/>
-    <default name="height" value="90"/>
+    <default name="width" value="480"/>
+    <default name="height" value="270"/>
     <default name="time" value="12.5"/>
+    <default name="wind_speed" value="10"/>
+    <default name="wind_direction" value="80"/>
+    <default name="seed" value="0"/>
     <default name="resolution" value="150"/>
     <default name="tessellation" value="projected"/>
-    <default name="waves_file" value="data/clear_sailing_waves.csv"/>
+    <default name="foam" value="true"/>
     <default name="fresnel" value="schlick"/>
     <default name="exponent" value="5"/>
     <default name="upwelling" value="0.017, 0.10, 0.25"/>
-    <default name="glossy_weight" value="0.2"/>
+    <default name="reflection" value="realtime"/>
     <default name="sun_scale" value="1"/>
     <default name="cam_z" value="5"/>
     <default name="target_y" value="40"/>
@@ -49,36 +60,18 @@
     </sensor>
 
     <!-- sky and sun (sunsky: sky model with the sun disk, zenith = +z); the sun stands
-         ~25 deg above the horizon ahead of the camera.  -D sun_scale=0 leaves the sky. -->
+         ~26 deg above the horizon ahead of the camera.  -D sun_scale=0 leaves the sky. -->
     <emitter type="sunsky" id="sky">
         <vector name="sun_direction" x="-0.30" y="0.85" z="0.42"/>
         <float name="turbidity" value="3"/>
         <float name="sun_scale" value="$sun_scale"/>
     </emitter>
 
-    <shape type="gerstner" id="ocean">
-        <string name="waves_file" value="$waves_file"/>
-        <float name="time" value="$time"/>
-        <integer name="resolution" value="$resolution"/>
-        <string name="tessellation" value="$tessellation"/>
-        <float name="size" value="400"/>
-        <float name="max_distance" value="20000"/>
-        <float name="bound_sigmas" value="4"/>
-        <ref id="camera" name="sensor"/>
-        <bsdf type="ocean_water" id="water">
-            <string name="fresnel" value="$fresnel"/>
-            <float name="exponent" value="$exponent"/>
-            <rgb name="upwelling" value="$upwelling"/>
-            <float name="glossy_weight" value="$glossy_weight"/>
-            <float name="shininess" value="800"/>
-        </bsdf>
-    </shape>
-
-    <!-- the ship (mi_gems.ship; `mi-gems ship build` writes its files): a lofted hull with
-         keel, deck, bulwarks and gun ports (closed: the boat simulation clips it against the
-         waves), masts, yards and bowsprit, painted through vertex colours.  Local frame:
-         keel bottom at midship at the origin, x starboard, y forward (bow), z up; the
-         design waterline is z = 2.6, so z = -2.6 floats it on the mean sea level. -->
+    <!-- ===================== ship: BEGIN (one block; id="ship" must remain) ==============
+         The ship is an instance: mi.traverse exposes ship.to_world, which the boat
+         simulation (mi_gems.sim, clear_sailing.anim.json) sets every frame; its local
+         frame has the keel centre at the origin, x along the beam, y along the length,
+         z up.  The sea below refers to it (its reflection), so it comes first. -->
     <shape type="shapegroup" id="ship_geometry">
         <shape type="ply" id="ship_hull">
             <string name="filename" value="data/ship_hull.ply"/>
@@ -150,6 +143,30 @@
         <bsdf type="phonewire">
             <float name="radius" value="0.018"/>
             <bsdf type="diffuse"><rgb name="reflectance" value="0.20, 0.16, 0.10"/></bsdf>
+        </bsdf>
+    </shape>
+    <!-- ===================== ship: END ===================================================== -->
+
+    <shape type="gerstner" id="ocean">
+        <float name="wind_speed" value="$wind_speed"/>
+        <float name="wind_direction" value="$wind_direction"/>
+        <integer name="seed" value="$seed"/>
+        <float name="time" value="$time"/>
+        <integer name="resolution" value="$resolution"/>
+        <string name="tessellation" value="$tessellation"/>
+        <float name="size" value="400"/>
+        <float name="max_distance" value="20000"/>
+        <float name="bound_sigmas" value="4"/>
+        <boolean name="foam" value="$foam"/>
+        <ref id="camera" name="sensor"/>
+        <bsdf type="ocean_water" id="water">
+            <string name="fresnel" value="$fresnel"/>
+            <float name="exponent" value="$exponent"/>
+            <rgb name="upwelling" value="$upwelling"/>
+            <string name="reflection" value="$reflection"/>
+            <ref id="ship" name="occluder"/>
+            <ref id="ship_geometry" name="occluder_geometry"/>
+            <ref id="sky" name="environment"/>
         </bsdf>
     </shape>
 </scene>

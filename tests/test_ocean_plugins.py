@@ -21,7 +21,9 @@ LOAD_ERR = (ParamError, RuntimeError)
 
 
 def load_sea(**kw):
-    d = {"type": "gerstner", "resolution": 24, "size": 60.0, "wave_count": 12, "seed": 3}
+    """A small uniform sea; ``antialias`` off so that every vertex is the exact sum."""
+    d = {"type": "gerstner", "resolution": 24, "size": 60.0, "wave_count": 12, "seed": 3,
+         "antialias": False}
     d.update(kw)
     return mi.load_dict(d)
 
@@ -50,15 +52,36 @@ def test_vertices_and_normals_are_the_gerstner_sum():
 
 
 def test_analytic_normals_beat_face_averaged_ones():
-    """Mitsuba's recomputed (face-averaged) normals are off by degrees on a coarse grid."""
-    sh = load_sea(resolution=16, size=80.0, steepness=0.9, amplitude_ratio=0.02, time=1.0)
+    """Against the exact normal of the surface (mi_gems.ocean.waves.normal at the base
+    point): at the vertices the analytic normals are exact where Mitsuba's recomputed
+    (face-averaged) ones are off by degrees, and inside the triangles their interpolation
+    is closer to the exact normal too."""
+    sh = load_sea(resolution=32, size=80.0, steepness=0.9, amplitude_ratio=0.02, time=1.0)
     V, N, F = mesh_arrays(sh)
-    p = mi.traverse(sh)
     sh.recompute_vertex_normals()
     Nf = np.array(sh.vertex_normals_buffer()).reshape(-1, 3)
-    ang = np.degrees(np.arccos(np.clip(np.sum(N * Nf, 1), -1, 1)))
-    assert ang.max() > 2.0
-    del p
+    w = Waves.generate(12, 12.0, 0.0, 30.0, 0.02, 0.9, 3)
+    x0, y0 = Gd.uniform_grid(80.0, 32)
+
+    def angle(a, b):
+        return np.degrees(np.arccos(np.clip(np.sum(a * b, 1), -1, 1)))
+    exact_v = normal(w, x0, y0, 1.0)
+    assert angle(N, exact_v).max() < 0.05
+    assert angle(Nf, exact_v).mean() > 2.0
+    # random points inside random triangles: barycentric interpolation of both normal sets
+    rng = np.random.default_rng(0)
+    tri = rng.integers(0, F.shape[0], 4000)
+    b = rng.random((4000, 2))
+    b[b.sum(1) > 1] = 1 - b[b.sum(1) > 1]
+    bary = np.stack([1 - b.sum(1), b[:, 0], b[:, 1]], 1)
+    idx = F[tri]
+    exact = normal(w, np.sum(bary * x0[idx], 1), np.sum(bary * y0[idx], 1), 1.0)
+
+    def interp(Nv):
+        n = np.sum(bary[..., None] * Nv[idx], 1)
+        return n / np.linalg.norm(n, axis=1, keepdims=True)
+    e_analytic, e_faces = angle(interp(N), exact), angle(interp(Nf), exact)
+    assert e_analytic.mean() < 0.7 * e_faces.mean(), (e_analytic.mean(), e_faces.mean())
 
 
 def test_time_update_recompiles_nothing_and_moves_the_waves():
@@ -126,7 +149,6 @@ def test_bad_parameters_raise_one_line_errors(tmp_path):
 # ---------------------------------------------------------------------------------------
 def cast(cam: Gd.Camera, V, F, n=24):
     """Per-pixel ray casts of an n x n image against the mesh (hit mask, hit points)."""
-    m = mi.load_dict({"type": "scene", "s": {"type": "ply_dummy"}}) if False else None
     mesh = mi.Mesh("m", V.shape[0], F.shape[0])
     p = mi.traverse(mesh)
     p["vertex_positions"] = mi.Float(V.astype(np.float32).ravel())
@@ -141,7 +163,6 @@ def cast(cam: Gd.Camera, V, F, n=24):
     ray = mi.Ray3f(mi.Point3f(*[mi.Float(np.full(n * n, c, np.float32)) for c in cam.origin]),
                    mi.Vector3f(*[mi.Float(d[:, i].astype(np.float32)) for i in range(3)]))
     si = scene.ray_intersect(ray)
-    del m
     return np.array(si.is_valid()), np.array(si.t), d
 
 
@@ -261,6 +282,26 @@ def test_ocean_water_sampling_chi2(cfg):
     assert test.run()
 
 
+def _albedo_quadrature(cos_o, rho, g, shininess, eta=1.333, n_theta=1200, n_phi=600):
+    """Directional albedo of ocean_water written out independently (numpy midpoint
+    quadrature over the hemisphere, Schlick-5 Fresnel by hand):
+    F_o (1 - g) + F_o g int_{H+} (n+1)/(2 pi) max(0, wo.r)^n + (1 - F_o) rho int (1 - F_i) cos/pi."""
+    f0 = ((eta - 1) / (eta + 1)) ** 2
+    schlick = lambda c: f0 + (1 - f0) * (1 - np.clip(c, 0, 1)) ** 5
+    th = (np.arange(n_theta) + 0.5) / n_theta * (np.pi / 2)
+    ph = (np.arange(n_phi) + 0.5) / n_phi * (2 * np.pi)
+    T, P = np.meshgrid(th, ph, indexing="ij")
+    dw = np.sin(T) * (np.pi / 2 / n_theta) * (2 * np.pi / n_phi)
+    wo = np.stack([np.sin(T) * np.cos(P), np.sin(T) * np.sin(P), np.cos(T)], -1)
+    sin_o = math.sqrt(1 - cos_o ** 2)
+    r = np.array([-sin_o, 0.0, cos_o])              # mirror of wi = (sin_o, 0, cos_o)
+    ca = np.maximum(wo @ r, 0.0)
+    lobe = (shininess + 1) / (2 * np.pi) * ca ** shininess
+    Fo = schlick(cos_o)
+    up = np.sum((1 - schlick(np.cos(T))) * np.cos(T) / np.pi * dw)
+    return Fo * (1 - g) + Fo * g * np.sum(lobe * dw) + (1 - Fo) * rho * up
+
+
 def test_ocean_water_weights_furnace_and_reciprocity():
     rng = np.random.default_rng(0)
     n = 100000
@@ -272,11 +313,11 @@ def test_ocean_water_weights_furnace_and_reciprocity():
             si = _si(wi)
             bs, w = b.sample(mi.BSDFContext(), si, mi.Float(rng.random(n)),
                              mi.Point2f(rng.random(n), rng.random(n)))
-            albedo = float(np.array(w)[0].mean())
-            F = float(np.array(Wt.fresnel(mi.Float(cos_o), "schlick", 5.0))[0])
+            wr = np.array(w)[0]
+            albedo, stderr = float(wr.mean()), float(wr.std() / math.sqrt(n))
+            expected = _albedo_quadrature(cos_o, rho, g=0.3, shininess=50.0)
             assert albedo <= 1.0 + 1e-3
-            # albedo = F (minus glossy loss below the horizon) + (1 - F) rho <(1 - F_i)>
-            assert F * 0.7 - 0.01 <= albedo <= F + (1 - F) * rho + 0.01
+            assert abs(albedo - expected) < 4 * stderr + 1e-3, (cos_o, rho, albedo, expected)
             # smooth samples: weight = eval / pdf
             wo = bs.wo
             smooth = np.array(bs.sampled_type) != int(mi.BSDFFlags.DeltaReflection)
@@ -333,3 +374,128 @@ def test_height_at_world_lies_on_the_mesh():
     tilted = load_sea(to_world=T().rotate([1, 0, 0], 10.0))
     with pytest.raises(ValueError, match="tilts"):
         tilted.height_at_world(0.0, 0.0)
+
+
+# ---------------------------------------------------------------------------------------
+# anti-aliasing filter and a moving camera
+# ---------------------------------------------------------------------------------------
+def test_antialias_removes_waves_the_grid_cannot_carry(tmp_path):
+    """Grid step 1 m: a 1.5 m wave (phase step 4.2 > pi) is removed; a 20 m wave (0.31)
+    and a 3 m wave at 45 degrees (2.09 cos 45 = 1.48 < pi/2) are kept whole."""
+    f = tmp_path / "w.csv"
+    f.write_text("amplitude,wavelength,direction_deg,steepness,phase\n"
+                 "0.5,20,0,0.5,0.3\n0.05,1.5,90,0.5,1.0\n0.1,3,45,0.5,2.0\n")
+    d = {"type": "gerstner", "resolution": 41, "size": 40.0, "waves_file": str(f), "time": 1.0}
+    V_on = mesh_arrays(mi.load_dict(d))[0]
+    V_off = mesh_arrays(mi.load_dict({**d, "antialias": False}))[0]
+    w = Waves.from_csv(f)
+    x0, y0 = Gd.uniform_grid(40.0, 41)
+    P_long = displace(w.subset(1), x0, y0, 1.0)[0]
+    P_two = displace(Waves(w.amplitude[[0, 2]], w.wavelength[[0, 2]], w.direction[[0, 2]],
+                           w.steepness[[0, 2]], w.phase[[0, 2]]), x0, y0, 1.0)[0]
+    assert np.abs(V_off - displace(w, x0, y0, 1.0)[0]).max() < 1e-4
+    inner = (np.abs(x0) < 19) & (np.abs(y0) < 19)     # central differences: 1 m steps
+    # the filtered surface is exactly the sum of the two carried waves
+    assert np.abs(V_on - P_two)[inner].max() < 1e-3
+    assert np.abs(V_on - P_long)[inner].max() > 0.05        # the 3 m wave is still there
+    assert np.abs(V_off - V_on)[inner].max() > 0.04         # the 1.5 m wave was removed
+
+
+def _chain(e) -> str:
+    """The messages of an exception and its causes (mi.render wraps a plugin's error)."""
+    out = []
+    while e is not None:
+        out.append(str(e))
+        e = e.__cause__ or e.__context__
+    return " | ".join(out)
+
+
+def _scene_with_projected_sea(yaw_deg=0.0):
+    T = mi.ScalarTransform4f
+    o = [0.0, 0.0, 4.0]
+    a = math.radians(yaw_deg)
+    return {"type": "scene", "integrator": {"type": "path", "max_depth": 2},
+            "camera": {"type": "perspective", "fov": 60.0, "far_clip": 5000.0,
+                       "to_world": T().look_at(origin=o, target=[40 * math.sin(a), 40 * math.cos(a), 0],
+                                               up=[0, 0, 1]),
+                       "film": {"type": "hdrfilm", "width": 24, "height": 16}},
+            "sky": {"type": "constant"},
+            "ocean": {"type": "gerstner", "wind_speed": 8.0, "resolution": 48,
+                      "tessellation": "projected", "max_distance": 3000.0,
+                      "sensor": {"type": "ref", "id": "camera"},
+                      "bsdf": {"type": "ocean_water", "upwelling": 0.0}}}
+
+
+def test_projected_grid_follows_the_camera():
+    from mi_gems.validation.case_ocean import primary_hits
+    scene = mi.load_dict(_scene_with_projected_sea())
+    params = mi.traverse(scene)
+    hit0, _, _ = primary_hits(scene)
+    # pixels below the horizon see the sea
+    w, h = 24, 16
+    rows = np.repeat(np.arange(h), w)
+    below = rows > h // 2 + 1
+    assert hit0[below].all()
+    # turn the camera by 120 degrees: the old grid lies outside the new view
+    T = mi.ScalarTransform4f
+    params["camera.to_world"] = T().look_at(origin=[0, 0, 4.0], target=[40 * math.sin(2.1), 40 * math.cos(2.1), 0],
+                                            up=[0, 0, 1])
+    params.update()
+    stale, _, _ = primary_hits(scene)
+    assert not stale[below].all()                  # a stale grid: this is what must not render
+    with pytest.raises(RuntimeError) as err:
+        mi.render(scene, spp=1)
+    assert "the camera moved since the projected grid was built" in _chain(err.value)
+    # any update of the sea (here its time) makes the grid follow the sensor
+    params["ocean.time"] = 0.5
+    params.update()
+    hit1, _, _ = primary_hits(scene)
+    assert hit1[below].all()
+    img = np.array(mi.render(scene, spp=1))
+    assert np.all(np.isfinite(img))
+
+
+@pytest.mark.parametrize("cfg", [dict(roughness=0.25), dict(roughness=0.15, fresnel="exact"),
+                                 dict(roughness=0.2, glossy_weight=0.5, shininess=20.0)])
+def test_ocean_water_rough_reflection_sampling_chi2(cfg):
+    """The rough (Beckmann) reflection that carries the unresolved waves' slopes."""
+    from mitsuba.chi2 import ChiSquareTest, BSDFAdapter, SphericalDomain
+    d = {"type": "ocean_water", "upwelling": [0.3, 0.4, 0.5], **cfg}
+    for theta in (0.3, 1.2):
+        sample, pdf = BSDFAdapter("ocean_water", d, wi=[math.sin(theta), 0.0, math.cos(theta)])
+        test = ChiSquareTest(domain=SphericalDomain(), sample_func=sample, pdf_func=pdf,
+                             sample_dim=3, sample_count=200000, res=32)
+        assert test.run()
+
+
+def test_rough_reflection_albedo_against_quadrature():
+    """Directional albedo with roughness: the microfacet lobe written out independently
+    (Beckmann D, Smith G1 of Walter et al. 2007, Schlick-5 by hand), numpy quadrature."""
+    alpha, cos_o = 0.3, 0.6
+    b = mi.load_dict({"type": "ocean_water", "upwelling": 0.0, "roughness": alpha})
+    n = 200000
+    rng = np.random.default_rng(2)
+    si = _si([math.sqrt(1 - cos_o ** 2), 0.0, cos_o])
+    _, w = b.sample(mi.BSDFContext(), si, mi.Float(rng.random(n)),
+                    mi.Point2f(rng.random(n), rng.random(n)))
+    wr = np.array(w)[0]
+    f0 = (0.333 / 2.333) ** 2
+    th = (np.arange(1500) + 0.5) / 1500 * (np.pi / 2)
+    ph = (np.arange(800) + 0.5) / 800 * 2 * np.pi
+    T, P = np.meshgrid(th, ph, indexing="ij")
+    dw = np.sin(T) * (np.pi / 2 / 1500) * (2 * np.pi / 800)
+    wo = np.stack([np.sin(T) * np.cos(P), np.sin(T) * np.sin(P), np.cos(T)], -1)
+    wi = np.array([math.sqrt(1 - cos_o ** 2), 0.0, cos_o])
+    m = wo + wi
+    m /= np.linalg.norm(m, axis=-1, keepdims=True)
+    tan2 = (1 - m[..., 2] ** 2) / m[..., 2] ** 2
+    D = np.exp(-tan2 / alpha ** 2) / (np.pi * alpha ** 2 * m[..., 2] ** 4)
+
+    def g1(v):
+        tan_t = np.sqrt(np.maximum(1 - v[..., 2] ** 2, 0)) / v[..., 2]
+        a = 1 / (alpha * tan_t)
+        return np.where(a < 1.6, (3.535 * a + 2.181 * a * a) / (1 + 2.276 * a + 2.577 * a * a), 1.0)
+    G = g1(wo) * g1(np.broadcast_to(wi, wo.shape))
+    Fm = f0 + (1 - f0) * (1 - np.clip(wo @ wi * 0 + np.sum(wi * m, -1), 0, 1)) ** 5
+    albedo = np.sum(Fm * D * G / (4 * cos_o) * dw)
+    assert float(wr.mean()) == pytest.approx(float(albedo), abs=float(4 * wr.std() / math.sqrt(n) + 2e-3))

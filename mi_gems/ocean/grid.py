@@ -20,7 +20,9 @@ grid concept", Lund University, 2004, sec. 2.3-2.4):
    box is the *range* (Johanson's M_range);
 4. every grid vertex (u, v) in [0, 1]^2 of that range is a projector ray, intersected with
    z = 0: the grid is uniform in screen space, so it is fine in the foreground and coarse
-   towards the horizon, and only the visible sea is tessellated.
+   towards the horizon, and only the visible sea is tessellated.  (One change: the rows
+   of the bands that only the highest crests can bring into view -- from a camera a few
+   metres above 2 m crests, half the range -- are 10 x sparser, :func:`_row_warp`.)
 
 All coordinates are in the sea's local frame (z up).
 """
@@ -31,8 +33,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Camera", "uniform_grid", "grid_faces", "projected_grid", "frustum_sea_points",
-           "camera_from_sensor", "Projector"]
+__all__ = ["Camera", "uniform_grid", "grid_faces", "grid_steps", "projected_grid",
+           "frustum_sea_points", "camera_from_sensor", "Projector"]
 
 
 @dataclass
@@ -127,6 +129,21 @@ def grid_faces(resolution: int) -> np.ndarray:
     return f.reshape(-1, 3).astype(np.uint32)
 
 
+def grid_steps(x0: np.ndarray, y0: np.ndarray, resolution: int):
+    """Per-vertex base-plane step vectors (sux, suy, svx, svy) of a row-major n x n grid:
+    half the distance vector between the two neighbours along a column (u) and along a
+    row (v) -- central differences, one-sided on the border.  What the anti-aliasing
+    filter of :func:`mi_gems.ocean.waves.antialias_weight_dr` reads."""
+    n = int(resolution)
+    X = np.asarray(x0, np.float64).reshape(n, n)
+    Y = np.asarray(y0, np.float64).reshape(n, n)
+    out = []
+    for axis in (1, 0):                     # u: along a row (columns), v: across rows
+        for A in (X, Y):
+            out.append(np.gradient(A, axis=axis).reshape(-1))
+    return tuple(out)
+
+
 def frustum_sea_points(camera: Camera, zmin: float, zmax: float,
                        max_distance: float | None = None) -> np.ndarray:
     """Johanson step 1: frustum edges x {z = zmin, z = zmax} plus corners inside the slab."""
@@ -167,14 +184,46 @@ def _projector_basis(origin, aim, hint):
     return f, r, u
 
 
+def _row_warp(camera, origin, fwd, up, v_rng, n, max_distance, weight):
+    """Row coordinates v of the projector screen, uniform but for the bands that only a
+    crest can bring into view.
+
+    The range [v0, v1] covers the whole displacement slab; the camera sees the sea at
+    rest (z = 0) only over [vb0, vb1] inside it.  From a low camera the outer bands (the
+    strip just in front of the camera that only the highest crests reach) take a large
+    share of the projector's screen -- half the rows at 5 m above 2 m crests -- and the
+    visible sea would get the rest.  The outer bands are given ``weight`` x their share
+    (a piecewise-linear warp of uniform rows, monotone, so the grid stays a grid)."""
+    v0, v1 = v_rng
+    pts = frustum_sea_points(camera, 0.0, 0.0, max_distance)
+    if weight >= 1.0 or pts.shape[0] == 0:
+        return np.linspace(v0, v1, n)
+    d = pts - origin
+    depth = d @ fwd
+    ok = depth > 1e-9
+    if not np.any(ok):
+        return np.linspace(v0, v1, n)
+    sv = (d[ok] @ up) / depth[ok]
+    vb0, vb1 = max(v0, float(sv.min())), min(v1, float(sv.max()))
+    if vb1 <= vb0:
+        return np.linspace(v0, v1, n)
+    knots_v = np.array([v0, vb0, vb1, v1])
+    lengths = np.diff(knots_v) * np.array([weight, 1.0, weight])
+    knots_t = np.concatenate([[0.0], np.cumsum(lengths)]) / max(lengths.sum(), 1e-300)
+    return np.interp(np.linspace(0.0, 1.0, n), knots_t, knots_v)
+
+
 def projected_grid(camera: Camera, resolution: int, zmin: float, zmax: float,
                    horizontal_margin: float = 0.0, max_distance: float | None = 2000.0,
-                   aim_distance: float | None = None, return_projector: bool = False):
+                   aim_distance: float | None = None, return_projector: bool = False,
+                   slab_row_weight: float = 0.1):
     """Johanson's projected grid: base points (x0, y0) of an n x n grid, or ``None`` when
     no part of the sea's displacement slab [zmin, zmax] is inside the frustum.
 
     ``horizontal_margin``: bound on the horizontal displacement (sum Q_i A_i) by which the
     visible region is widened so that displaced vertices still cover the screen edges.
+    ``slab_row_weight``: relative row density of the bands only crests can bring into
+    view (:func:`_row_warp`; 1 = Johanson's uniform rows).
     """
     n = int(resolution)
     if n < 2:
@@ -227,7 +276,7 @@ def projected_grid(camera: Camera, resolution: int, zmin: float, zmax: float,
     u_rng = (float(su.min()), float(su.max()))
     v_rng = (float(sv.min()), float(sv.max()))
     uu = np.linspace(u_rng[0], u_rng[1], n)
-    vv = np.linspace(v_rng[0], v_rng[1], n)
+    vv = _row_warp(camera, origin, fwd, up, v_rng, n, max_distance, slab_row_weight)
     U, V = np.meshgrid(uu, vv)
     d = fwd[None, :] + U.reshape(-1, 1) * right[None, :] + V.reshape(-1, 1) * up[None, :]
     dz = np.minimum(d[:, 2], -1e-12)       # every ray of the range points down (no roll)

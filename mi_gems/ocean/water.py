@@ -24,7 +24,7 @@ a water surface (eta = 1.333, Mitsuba's ``mi.fresnel``, the same as ``dielectric
 from __future__ import annotations
 
 __all__ = ["ETA_WATER", "f0_from_eta", "fresnel_schlick", "fresnel_exact", "fresnel",
-           "phong_lobe", "phong_sample", "mirror_above_geometry", "water_spec", "shade_realtime",
+           "phong_lobe", "phong_sample", "mirror_above_geometry", "shade_realtime",
            "schlick_error_exponent", "upwelling_from_calibration"]
 
 ETA_WATER = 1.333
@@ -88,25 +88,6 @@ def mirror_above_geometry(r, ng):
     import drjit as dr
     d = dr.dot(r, ng)
     return dr.select(d < 0, r - 2.0 * d * ng, r)
-
-
-def water_spec():
-    """The ``ocean_water`` BSDF's parameter table (list of mi_gems.params.Param)."""
-    from mi_gems.params import Param
-    return [
-        Param("fresnel", str, "schlick", "Fresnel term: Schlick with 'exponent', or the "
-              "exact dielectric factor", choices=("schlick", "exact")),
-        Param("exponent", float, 5.0, "Schlick exponent p in F0 + (1 - F0)(1 - cos)^p",
-              range=(0.5, 16.0), traversable=True),
-        Param("eta", float, ETA_WATER, "relative index of refraction of water", range=(1.0, 3.0)),
-        Param("upwelling", "rgb", (0.017, 0.10, 0.25), "body reflectance rho of the "
-              "up-welling term (1 - F_o)(1 - F_i) rho / pi", range=(0.0, 1.0),
-              traversable=True),
-        Param("glossy_weight", float, 0.0, "fraction g of the Fresnel reflection in the "
-              "Phong sun-highlight lobe (the rest is a mirror)", range=(0.0, 1.0)),
-        Param("shininess", float, 400.0, "Phong exponent n of the highlight lobe",
-              range=(1.0, 1e6)),
-    ]
 
 
 def upwelling_from_calibration(L_ref, L_zero, L_one):

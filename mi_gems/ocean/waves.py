@@ -35,6 +35,7 @@ direction_spread=30, amplitude_ratio=0.01, steepness=0.6, seed=0)``
     Finch's generator: wavelengths uniform in [L_med/2, 2 L_med], directions within
     +-spread of the wind (degrees), A_i = ratio * L_i, Q_i = Q / (k_i A_i N).
 ``waves.k``, ``waves.omega``, ``waves.speed``, ``waves.loop_sum()``, ``waves.max_height()``,
+``waves.mean_square_slope()``,
 ``waves.rms_height()``, ``waves.height_bound(sigmas)``, ``waves.max_horizontal()``,
 ``waves.phase_offsets(t)``, ``waves.subset(count)`` (the ``count`` largest waves).
 ``Waves.from_csv(path)`` / ``waves.to_csv(path)``
@@ -46,9 +47,14 @@ direction_spread=30, amplitude_ratio=0.01, steepness=0.6, seed=0)``
 ``height_at(waves, x, y, t, iterations=12) -> (height, normal)``
     at WORLD-horizontal positions (x, y) of the local frame: the horizontal Gerstner
     displacement is inverted by the fixed-point iteration x0 <- (x, y) - D_xy(x0).
-``waves.table(t, float_type)`` / ``displace_dr(table, x0, y0)`` /
-``normal_from_derivatives_dr(...)``
-    the Dr.Jit kernel form used by the plugin (one symbolic loop over the waves).
+``jacobian(waves, x0, y0, t) -> J``
+    the Jacobian determinant of the horizontal displacement (foam: J < threshold).
+``waves.table(t, float_type)`` / ``displace_dr(table, x0, y0, steps=None)`` /
+``normal_from_derivatives_dr(...)`` / ``jacobian_dr(...)``
+    the Dr.Jit kernel form used by the plugin (one symbolic loop over the waves;
+    ``steps``: the grid's anti-aliasing filter, :func:`antialias_weight_dr`).
+Wind seas sampled from ocean spectra: :mod:`mi_gems.ocean.spectrum`; the ``gerstner``
+shape's parameter table: :mod:`mi_gems.ocean.params`.
 
 The ``gerstner`` shape exposes its wave set as ``shape.waves`` and its rigid placement as
 ``shape.to_world_matrix`` (4x4 numpy); ``shape.height_at_world(x, y)`` answers in world
@@ -64,8 +70,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["G", "Waves", "WaveFileError", "WaveTable", "displace", "normal", "height_at",
-           "displace_dr", "normal_from_derivatives_dr", "CSV_COLUMNS"]
+__all__ = ["G", "Waves", "WaveFileError", "WaveTable", "displace", "normal", "jacobian",
+           "height_at", "displace_dr", "antialias_weight_dr", "filtered_slope_variance_dr",
+           "jacobian_dr",
+           "normal_from_derivatives_dr", "CSV_COLUMNS"]
 
 G = 9.81  #: gravitational acceleration (m/s^2) of the dispersion relation
 CSV_COLUMNS = ("amplitude", "wavelength", "direction_deg", "steepness", "phase")
@@ -154,6 +162,10 @@ class Waves:
     def speed(self) -> np.ndarray:
         """Phase speeds c_i = w_i / k_i (m/s)."""
         return self.omega / self.k
+
+    def mean_square_slope(self) -> float:
+        """sum_i (A_i k_i)^2 / 2: the slope variance the waves carry (both axes)."""
+        return float(np.sum(0.5 * (self.amplitude * self.k) ** 2))
 
     def loop_sum(self) -> float:
         """sum_i Q_i k_i A_i; <= 1 means the surface never loops."""
@@ -314,7 +326,25 @@ class Waves:
 # --------------------------------------------------------------------------------------
 # The Gerstner sum, once (Dr.Jit, any float type / backend)
 # --------------------------------------------------------------------------------------
-def displace_dr(table: WaveTable, x0, y0):
+def antialias_weight_dr(kx, ky, steps):
+    """Per-wave fade of the grid's anti-aliasing filter (1 when ``steps`` is None).
+
+    ``steps`` = (sux, suy, svx, svy): the base-plane step vectors between neighbouring
+    grid vertices along the two grid directions.  A wave whose phase advances
+    m = max(|k . s_u|, |k . s_v|) per step is kept whole for m <= pi/2 (four vertices per
+    wavelength), removed for m >= pi (the Nyquist limit: the grid cannot carry it, its
+    samples would alias into spikes) and faded by a smoothstep in between.
+    """
+    import drjit as dr
+    if steps is None:
+        return 1.0
+    sux, suy, svx, svy = steps
+    m = dr.maximum(dr.abs(dr.fma(kx, sux, ky * suy)), dr.abs(dr.fma(kx, svx, ky * svy)))
+    t = dr.clip((dr.pi - m) * (2.0 / dr.pi), 0.0, 1.0)
+    return t * t * (3.0 - 2.0 * t)
+
+
+def displace_dr(table: WaveTable, x0, y0, steps=None):
     """Gerstner displacement and its partial derivatives at base-plane points (x0, y0).
 
     Returns (px, py, pz, sxx, sxy, syy, zx, zy), Dr.Jit arrays of the type of ``x0``::
@@ -324,7 +354,10 @@ def displace_dr(table: WaveTable, x0, y0):
         sxx = sum Q A k Dx^2 sin(theta), sxy = sum Q A k Dx Dy sin(theta),
         syy = sum Q A k Dy^2 sin(theta), zx = sum A k Dx cos(theta), zy = sum A k Dy cos(theta)
 
-    One symbolic loop over the waves: the kernel does not depend on the wave values.
+    ``steps``: optional per-point grid step vectors; each wave's A_i (and Q_i A_i) is then
+    scaled by :func:`antialias_weight_dr` (the weight is treated as locally constant in
+    the derivatives).  One symbolic loop over the waves: the kernel does not depend on
+    the wave values.
     """
     import drjit as dr
     F = type(x0)
@@ -345,6 +378,9 @@ def displace_dr(table: WaveTable, x0, y0):
         qax = dr.gather(F, table.qax, i)
         qay = dr.gather(F, table.qay, i)
         a = dr.gather(F, table.amp, i)
+        if steps is not None:
+            fade = antialias_weight_dr(kx, ky, steps)
+            qax, qay, a = qax * fade, qay * fade, a * fade
         theta = dr.fma(kx, x0, dr.fma(ky, y0, dr.gather(F, table.offset, i)))  # theta_i
         s, c = dr.sincos(theta)
         px = dr.fma(qax, c, px)                 # sum Q_i A_i D_ix cos
@@ -362,6 +398,36 @@ def displace_dr(table: WaveTable, x0, y0):
                         cond, body, labels=("i", "px", "py", "pz", "sxx", "sxy", "syy",
                                             "zx", "zy"))
     return out[1:]
+
+
+def filtered_slope_variance_dr(table: WaveTable, steps):
+    """Mean square slope the anti-aliasing filter removes at each point:
+    sum_i (1 - w_i^2) (A_i k_i)^2 / 2, w_i = :func:`antialias_weight_dr` (a sinusoid of
+    amplitude A and wavenumber k has slope variance (A k)^2 / 2).  What the surface's
+    shading roughness must carry so that filtered waves still scatter the light."""
+    import drjit as dr
+    F = type(steps[0])
+    UI = dr.uint32_array_t(F)
+    w = dr.width(steps[0])
+    n = table.n
+
+    def body(i, acc):
+        kx = dr.gather(F, table.kx, i)
+        ky = dr.gather(F, table.ky, i)
+        a = dr.gather(F, table.amp, i)
+        fade = antialias_weight_dr(kx, ky, steps)
+        ak2 = a * a * dr.fma(kx, kx, ky * ky)
+        return i + 1, dr.fma(0.5 * ak2, 1.0 - fade * fade, acc)
+
+    return dr.while_loop((dr.zeros(UI, w), dr.zeros(F, w)), lambda i, acc: i < n, body,
+                         labels=("i", "mss"))[1]
+
+
+def jacobian_dr(sxx, sxy, syy):
+    """Jacobian determinant of the horizontal Gerstner map (x0, y0) -> (x, y):
+    J = (1 - sxx)(1 - syy) - sxy^2 (Tessendorf 2001 sec. 4.6 with his lambda in Q_i).
+    J = 1 on a flat sea, J < 1 where crests compress the surface, J <= 0 where it folds."""
+    return (1.0 - sxx) * (1.0 - syy) - sxy * sxy
 
 
 def normal_from_derivatives_dr(sxx, sxy, syy, zx, zy):
@@ -430,6 +496,13 @@ def displace(waves: Waves, x0, y0, t: float):
     return (P.reshape(shape + (3,)), dPdx.reshape(shape + (3,)), dPdy.reshape(shape + (3,)))
 
 
+def jacobian(waves: Waves, x0, y0, t: float) -> np.ndarray:
+    """J(x0, y0, t) of :func:`jacobian_dr` (numpy in, numpy out, float64)."""
+    x, y, shape = _points(x0, y0)
+    (_, _, _, sxx, sxy, syy, _, _), _ = _eval(waves, x, y, t)
+    return ((1.0 - sxx) * (1.0 - syy) - sxy * sxy).reshape(shape)
+
+
 def normal(waves: Waves, x0, y0, t: float) -> np.ndarray:
     """Exact unit normal normalize(dP/dx0 x dP/dy0) at base-plane points (x0, y0)."""
     x, y, shape = _points(x0, y0)
@@ -471,65 +544,3 @@ def height_at(waves: Waves, x, y, t: float, iterations: int = 12, return_base: b
     b1 = np.array(by, dtype=np.float64)
     resid = np.hypot(b0 + np.array(res[0]) - xw, b1 + np.array(res[1]) - yw)
     return h, nn, (b0.reshape(shape), b1.reshape(shape)), resid.reshape(shape)
-
-
-# --------------------------------------------------------------------------------------
-# Parameter table of the `gerstner` shape (the table lives with the maths)
-# --------------------------------------------------------------------------------------
-def _spec():
-    from mi_gems.params import Param
-    return [
-        Param("size", float, 200.0, "side of the uniform grid, metres", range=(1e-3, 1e6)),
-        Param("resolution", int, 150, "vertices per side (resolution^2 vertices)",
-              range=(2, 8192)),
-        Param("time", float, 0.0, "simulation time t, seconds", range=(-1e9, 1e9),
-              traversable=True),
-        Param("waves_file", str, "", "CSV of explicit waves (amplitude,wavelength,"
-              "direction_deg,steepness,phase); overrides the generator"),
-        Param("wave_count", int, 45, "number of generated waves", range=(1, 4096)),
-        Param("median_wavelength", float, 12.0, "median wavelength of the generated waves, "
-              "metres", range=(1e-3, 1e5)),
-        Param("wind_direction", float, 0.0, "wind direction, degrees from +x towards +y",
-              range=(-360.0, 360.0)),
-        Param("direction_spread", float, 30.0, "half-angle of the wave directions around "
-              "the wind, degrees", range=(0.0, 180.0)),
-        Param("amplitude_ratio", float, 0.01, "amplitude / wavelength of generated waves",
-              range=(0.0, 1.0)),
-        Param("steepness", float, 0.6, "Finch's Q: sum Q_i k_i A_i of the generated waves",
-              range=(0.0, 1.0)),
-        Param("seed", int, 0, "seed of the wave generator", range=(0, 2**31 - 1)),
-        Param("tessellation", str, "uniform", "grid: 'uniform' over size x size, or "
-              "'projected' (Johanson 2004) from the sensor given as child 'sensor'",
-              choices=("uniform", "projected")),
-        Param("max_distance", float, 2000.0, "projected grid: farthest tessellated "
-              "distance from the camera, metres", range=(1e-2, 1e7)),
-        Param("bound_sigmas", float, 0.0, "projected grid: vertical displacement bound in "
-              "RMS wave heights (0: the exact bound sum A_i, which never clips a crest)",
-              range=(0.0, 100.0)),
-    ]
-
-
-def gerstner_spec():
-    """The `gerstner` shape's parameter table (list of mi_gems.params.Param)."""
-    return _spec()
-
-
-def waves_from_params(p: dict, plugin: str = "gerstner") -> Waves:
-    """The wave set a parsed `gerstner` parameter dict describes (file or generator)."""
-    from mi_gems.params import ParamError
-    if p.get("waves_file"):
-        path = p["waves_file"]
-        if not os.path.isabs(path) and not os.path.isfile(path):
-            try:
-                import mitsuba as mi
-                resolved = mi.file_resolver().resolve(path)
-                path = str(resolved)
-            except Exception:
-                pass
-        try:
-            return Waves.from_csv(path)
-        except WaveFileError as e:
-            raise ParamError(plugin, "waves_file", f"= {p['waves_file']!r}: {e}") from None
-    return Waves.generate(p["wave_count"], p["median_wavelength"], p["wind_direction"],
-                          p["direction_spread"], p["amplitude_ratio"], p["steepness"],
-                          p["seed"])
