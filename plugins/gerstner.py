@@ -280,10 +280,10 @@ class Gerstner(mi.Mesh):
         self.foam_field = None
         self.micro_mss = micro_mss(p, self.waves)
         self.has_roughness = p["antialias"] or self.micro_mss > 0.0
-        if p["foam"]:
-            self.add_attribute("vertex_foam", 1, dr.zeros(mi.Float, n * n))
-        if self.has_roughness:
-            self.add_attribute("vertex_roughness", 1, dr.zeros(mi.Float, n * n))
+        # both attributes always exist (zero when unused), so that a scene may read them
+        # through `mesh_attribute` textures whatever the switches
+        self.add_attribute("vertex_foam", 1, dr.zeros(mi.Float, n * n))
+        self.add_attribute("vertex_roughness", 1, dr.zeros(mi.Float, n * n))
         self._params = mi.traverse(self)
         if p["tessellation"] == "projected":
             self.set_camera(sensor, update=False)

@@ -68,6 +68,10 @@ Reflections (``reflection``):
    - |string|
    - 'traced': the mirror and highlight lobes are path traced (the boat's reflection for free); 'realtime': the talk's look-ups -- sky along the mirror direction occluded by a 2-D copy of 'occluder', sun highlight occluded by its depth map from the sun (needs 'environment') (Default: 'traced'). Accepted: one of 'traced', 'realtime'.
 
+ * - occlusion
+   - |boolean|
+   - realtime: hide the reflections behind 'occluder' (false: the sky and sun are reflected through the boat, the naive look) (Default: True).
+
  * - billboard_resolution
    - |integer|
    - realtime: texels along the 2-D copy's longer side (Default: 128). Accepted: [4, 4096].
@@ -184,6 +188,7 @@ class OceanWater(mi.BSDF):
         self._roughness_attr = False            # a shape with a roughness attribute
         self._shapes: list = []
         self._maps = None
+        self._occluder_scenes = None
         self._building = False                  # maps being built: skip the stale checks
         self._set_flags()
 
@@ -413,6 +418,9 @@ class OceanWater(mi.BSDF):
         self._building = True
         try:
             self._build_maps(shape, vals, ids)
+            # what the maps were built for, read after building: rebuilding the small
+            # scenes' acceleration structures refreshes the occluder's own variables
+            self._maps["hold"], self._maps["ids"] = self._state_ids(shape)
         finally:
             self._building = False
 
@@ -420,23 +428,24 @@ class OceanWater(mi.BSDF):
         m = shape.to_world_matrix
         sea_z = float(m[2, 3])
         eye = np.array(shape._sensor.world_transform().matrix, np.float64).reshape(4, 4)[:3, 3]
-        maps = {"ids": ids, "hold": vals, "sun": Rf.sun_of_environment(self.environment),
-                "billboard": None, "shadow": None}
-        if self.occluder is not None:
-            old = self._maps or {}
-            env_copy = old.get("env_copy")
-            sky_ids = self._env_ids()
-            if env_copy is None or old.get("env_copy_ids") != sky_ids:
-                env_copy = Rf.environment_copy(self.environment)
-            maps["env_copy"], maps["env_copy_ids"] = env_copy, sky_ids
-            scene = Rf.occluder_scene(self.occluder, self.occluder_geometry)
-            lit = Rf.occluder_scene(self.occluder, self.occluder_geometry, env_copy)
+        sun = Rf.sun_of_environment(self.environment)
+        maps = {"ids": ids, "hold": vals, "sun": sun, "billboard": None, "shadow": None}
+        if sun is not None:                     # kernel parameters, not literals
+            maps["sun_direction"] = mi.Vector3f(*[dr.opaque(mi.Float, float(c))
+                                                  for c in sun.direction])
+            maps["sun_irradiance"] = mi.Color3f(*[dr.opaque(mi.Float, float(c))
+                                                  for c in sun.irradiance])
+        if self.occluder is not None and self.p["occlusion"]:
+            if self._occluder_scenes is None:
+                self._occluder_scenes = Rf.OccluderScenes(self.occluder, self.occluder_geometry)
+            scenes = self._occluder_scenes
+            scenes.refresh(self.environment, self._env_ids())
             bb = Rf.Billboard(self.p["billboard_resolution"], self.p["billboard_spp"])
-            bb.build(lit, eye, sea_z)
+            bb.build(scenes.lit, eye, sea_z)
             maps["billboard"] = bb
             if maps["sun"] is not None:
                 sm = Rf.SunShadowMap(self.p["shadow_resolution"])
-                sm.build(scene, maps["sun"].direction, sea_z)
+                sm.build(scenes.alone, maps["sun"].direction, sea_z)
                 maps["shadow"] = sm
         self._maps = maps
 
@@ -491,8 +500,8 @@ class OceanWater(mi.BSDF):
         if sun is not None:
             vis = maps["shadow"].visibility_dr(si.p) if maps["shadow"] is not None \
                 else mi.Float(1.0)
-            s = mi.Vector3f(*[float(c) for c in sun.direction])
-            E = mi.Color3f(*[float(c) for c in sun.irradiance])
+            s = maps["sun_direction"]
+            E = maps["sun_irradiance"]
             L_sun = (1.0 - self.g) * F * disk        # a mirror: the disk along r
             if self.has_roughness:              # rough: the sun through the lobe, analytic
                 v_r, _ = self._rough(si, si.to_local(s), n, alpha)  # F(wi.m) D G / (4 cos_o)

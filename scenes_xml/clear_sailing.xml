@@ -15,8 +15,8 @@
          (validation/case_ocean.py; `mi-gems validate --case ocean_calibration`).
          World frame: z up, metres.  Switches (-D): reflection=traced (path-trace the
          reflections), foam=false, wind_speed, wind_direction, seed, time, tessellation,
-         resolution, fresnel, exponent, upwelling, sun_scale=0 (sky only), cam_z,
-         target_y.
+         resolution, fresnel, exponent, upwelling, sun_scale=0 (sky only), sun_x/y/z (the
+         direction towards the sun), cam_z, target_y.
          mi-gems render scenes_xml/clear_sailing.xml -o clear_sailing.exr -->
     <default name="spp" value="16"/>
     <default name="width" value="480"/>
@@ -28,11 +28,18 @@
     <default name="resolution" value="150"/>
     <default name="tessellation" value="projected"/>
     <default name="foam" value="true"/>
+    <default name="antialias" value="true"/>
     <default name="fresnel" value="schlick"/>
     <default name="exponent" value="5"/>
     <default name="upwelling" value="0.017, 0.10, 0.25"/>
     <default name="reflection" value="realtime"/>
+    <default name="occlusion" value="true"/>
+    <default name="billboard_resolution" value="128"/>
+    <default name="shadow_resolution" value="256"/>
     <default name="sun_scale" value="1"/>
+    <default name="sun_x" value="-0.30"/>
+    <default name="sun_y" value="0.85"/>
+    <default name="sun_z" value="0.42"/>
     <default name="cam_z" value="5"/>
     <default name="target_y" value="40"/>
     <default name="max_depth" value="6"/>
@@ -62,7 +69,7 @@
     <!-- sky and sun (sunsky: sky model with the sun disk, zenith = +z); the sun stands
          ~26 deg above the horizon ahead of the camera.  -D sun_scale=0 leaves the sky. -->
     <emitter type="sunsky" id="sky">
-        <vector name="sun_direction" x="-0.30" y="0.85" z="0.42"/>
+        <vector name="sun_direction" x="$sun_x" y="$sun_y" z="$sun_z"/>
         <float name="turbidity" value="3"/>
         <float name="sun_scale" value="$sun_scale"/>
     </emitter>
@@ -71,7 +78,7 @@
          The ship is an instance: mi.traverse exposes ship.to_world, which the boat
          simulation (mi_gems.sim, clear_sailing.anim.json) sets every frame; its local
          frame has the keel centre at the origin, x along the beam, y along the length,
-         z up.  The sea below refers to it (its reflection), so it comes first. -->
+         z up.  clear_sailing.xml's sea refers to it (its reflection): it comes first. -->
     <shape type="shapegroup" id="ship_geometry">
         <shape type="ply" id="ship_hull">
             <string name="filename" value="data/ship_hull.ply"/>
@@ -158,12 +165,16 @@
         <float name="max_distance" value="20000"/>
         <float name="bound_sigmas" value="4"/>
         <boolean name="foam" value="$foam"/>
+        <boolean name="antialias" value="$antialias"/>
         <ref id="camera" name="sensor"/>
         <bsdf type="ocean_water" id="water">
             <string name="fresnel" value="$fresnel"/>
             <float name="exponent" value="$exponent"/>
             <rgb name="upwelling" value="$upwelling"/>
             <string name="reflection" value="$reflection"/>
+            <boolean name="occlusion" value="$occlusion"/>
+            <integer name="billboard_resolution" value="$billboard_resolution"/>
+            <integer name="shadow_resolution" value="$shadow_resolution"/>
             <ref id="ship" name="occluder"/>
             <ref id="ship_geometry" name="occluder_geometry"/>
             <ref id="sky" name="environment"/>

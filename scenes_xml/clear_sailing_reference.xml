@@ -1,22 +1,35 @@
 <scene version="3.0.0">
-    <!-- Clear Sailing, path-traced reference: the same camera, sky, waves and ship as
-         clear_sailing.xml, but the sea surface is Mitsuba's smooth `dielectric` (water,
-         eta = 1.333) over a homogeneous absorbing and scattering water medium (sea water:
-         absorption ~(0.45, 0.07, 0.02) /m, scattering ~(0.10, 0.12, 0.15) /m, isotropic),
-         rendered with volpath.  The light that enters the water and scatters back out is
-         what ocean_water's up-welling term approximates.
-         mi-gems render scenes_xml/clear_sailing_reference.xml -D spp=256 -->
-    <default name="spp" value="64"/>
-    <default name="width" value="160"/>
-    <default name="height" value="90"/>
+    <!-- Clear Sailing, path-traced reference: the same camera, sky, waves, foam and ship
+         as clear_sailing.xml, but the sea surface is Mitsuba's `roughdielectric` (water,
+         eta = 1.333, Beckmann alpha from the gerstner shape's 'vertex_roughness': the
+         slopes of the waves the mesh does not carry) over a homogeneous absorbing and
+         scattering water medium (sea water: absorption ~(0.45, 0.07, 0.02) /m,
+         scattering ~(0.10, 0.12, 0.15) /m, isotropic), under the same foam
+         ('vertex_foam', a `blendbsdf` with a white diffuse layer), rendered with volpath.
+         The light that enters the water and scatters back out is what ocean_water's
+         up-welling term approximates; reflections (the ship's included) are traced.
+         -D water_albedo=0 makes the water absorb all light it refracts: the reflection
+         alone (the reference of the case ocean_reflection).
+         mi-gems render scenes_xml/clear_sailing_reference.xml -D spp=1024 -->
+    <default name="spp" value="256"/>
+    <default name="width" value="480"/>
+    <default name="height" value="270"/>
     <default name="time" value="12.5"/>
+    <default name="wind_speed" value="10"/>
+    <default name="wind_direction" value="80"/>
+    <default name="seed" value="0"/>
     <default name="resolution" value="150"/>
     <default name="tessellation" value="projected"/>
-    <default name="waves_file" value="data/clear_sailing_waves.csv"/>
+    <default name="foam" value="true"/>
+    <default name="antialias" value="true"/>
     <default name="sun_scale" value="1"/>
+    <default name="sun_x" value="-0.30"/>
+    <default name="sun_y" value="0.85"/>
+    <default name="sun_z" value="0.42"/>
     <default name="cam_z" value="5"/>
     <default name="target_y" value="40"/>
     <default name="max_depth" value="64"/>
+    <default name="water_albedo" value="0.18, 0.63, 0.88"/>
 
     <integrator type="volpath">
         <integer name="max_depth" value="$max_depth"/>
@@ -42,38 +55,18 @@
     </sensor>
 
     <!-- sky and sun (sunsky: sky model with the sun disk, zenith = +z); the sun stands
-         ~25 deg above the horizon ahead of the camera.  -D sun_scale=0 leaves the sky. -->
+         ~26 deg above the horizon ahead of the camera.  -D sun_scale=0 leaves the sky. -->
     <emitter type="sunsky" id="sky">
-        <vector name="sun_direction" x="-0.30" y="0.85" z="0.42"/>
+        <vector name="sun_direction" x="$sun_x" y="$sun_y" z="$sun_z"/>
         <float name="turbidity" value="3"/>
         <float name="sun_scale" value="$sun_scale"/>
     </emitter>
 
-    <shape type="gerstner" id="ocean">
-        <string name="waves_file" value="$waves_file"/>
-        <float name="time" value="$time"/>
-        <integer name="resolution" value="$resolution"/>
-        <string name="tessellation" value="$tessellation"/>
-        <float name="size" value="400"/>
-        <float name="max_distance" value="20000"/>
-        <float name="bound_sigmas" value="4"/>
-        <ref id="camera" name="sensor"/>
-        <bsdf type="dielectric" id="water">
-            <float name="int_ior" value="1.333"/>
-            <float name="ext_ior" value="1.0"/>
-        </bsdf>
-        <medium type="homogeneous" name="interior" id="sea_water">
-            <rgb name="sigma_t" value="0.55, 0.19, 0.17"/>
-            <rgb name="albedo" value="0.18, 0.63, 0.88"/>
-            <phase type="isotropic"/>
-        </medium>
-    </shape>
-
-    <!-- the ship (mi_gems.ship; `mi-gems ship build` writes its files): a lofted hull with
-         keel, deck, bulwarks and gun ports (closed: the boat simulation clips it against the
-         waves), masts, yards and bowsprit, painted through vertex colours.  Local frame:
-         keel bottom at midship at the origin, x starboard, y forward (bow), z up; the
-         design waterline is z = 2.6, so z = -2.6 floats it on the mean sea level. -->
+    <!-- ===================== ship: BEGIN (one block; id="ship" must remain) ==============
+         The ship is an instance: mi.traverse exposes ship.to_world, which the boat
+         simulation (mi_gems.sim, clear_sailing.anim.json) sets every frame; its local
+         frame has the keel centre at the origin, x along the beam, y along the length,
+         z up.  clear_sailing.xml's sea refers to it (its reflection): it comes first. -->
     <shape type="shapegroup" id="ship_geometry">
         <shape type="ply" id="ship_hull">
             <string name="filename" value="data/ship_hull.ply"/>
@@ -135,5 +128,42 @@
             <translate x="12" y="70" z="-2.6"/>
         </transform>
         <bsdf type="diffuse"><rgb name="reflectance" value="0.20, 0.16, 0.10"/></bsdf>
+    </shape>
+    <!-- ===================== ship: END ===================================================== -->
+
+    <shape type="gerstner" id="ocean">
+        <float name="wind_speed" value="$wind_speed"/>
+        <float name="wind_direction" value="$wind_direction"/>
+        <integer name="seed" value="$seed"/>
+        <float name="time" value="$time"/>
+        <integer name="resolution" value="$resolution"/>
+        <string name="tessellation" value="$tessellation"/>
+        <float name="size" value="400"/>
+        <float name="max_distance" value="20000"/>
+        <float name="bound_sigmas" value="4"/>
+        <boolean name="foam" value="$foam"/>
+        <boolean name="antialias" value="$antialias"/>
+        <ref id="camera" name="sensor"/>
+        <bsdf type="blendbsdf" id="water">
+            <texture type="mesh_attribute" name="weight">
+                <string name="name" value="vertex_foam"/>
+            </texture>
+            <bsdf type="roughdielectric">
+                <string name="distribution" value="beckmann"/>
+                <float name="int_ior" value="1.333"/>
+                <float name="ext_ior" value="1.0"/>
+                <texture type="mesh_attribute" name="alpha">
+                    <string name="name" value="vertex_roughness"/>
+                </texture>
+            </bsdf>
+            <bsdf type="diffuse">
+                <rgb name="reflectance" value="0.8, 0.8, 0.8"/>
+            </bsdf>
+        </bsdf>
+        <medium type="homogeneous" name="interior" id="sea_water">
+            <rgb name="sigma_t" value="0.55, 0.19, 0.17"/>
+            <rgb name="albedo" value="$water_albedo"/>
+            <phase type="isotropic"/>
+        </medium>
     </shape>
 </scene>

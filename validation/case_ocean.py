@@ -1,4 +1,4 @@
-"""Clear Sailing's ocean: tessellation, wave count and shading against references.
+"""Clear Sailing's ocean: tessellation and wave count against references.
 
 * ``ocean_tessellation``: Johanson's projected grid and a uniform grid at equal vertex
   counts (64^2 ... 256^2) against a uniform 2048^2 mesh of the same 45 waves (768^2 in
@@ -7,13 +7,9 @@
   and coverage mismatch -- at three simulation times.
 * ``ocean_waves``: wave count (the N largest of the 45 waves) and projected-grid
   resolution sweep against the same reference.
-* ``ocean_shading_eNN``: ``ocean_water`` over the Schlick exponent (and the exact Fresnel
-  factor) against Mitsuba's ``dielectric`` over a scattering water medium (``volpath``), on
-  the bundled scene at view elevations NN degrees (sky without the sun disk: a sunlit
-  water body would need caustic paths through the dielectric the reference cannot
-  sample).  The up-welling body reflectance is calibrated once against the reference
-  (flat water seen from the zenith, :func:`mi_gems.ocean.water.upwelling_from_calibration`),
-  so the exponent sweep measures the Fresnel term.  ``extra`` names the best exponent.
+
+The shading (calibration and held-out views) is in ``case_ocean_shading``; the sea of
+issue 17 (reflections, foam, the whole frame, the horizon) in ``case_ocean_sea``.
 """
 from __future__ import annotations
 
@@ -50,8 +46,7 @@ def _waves_file(count: int | None) -> str:
     src = SCENES_DIR / WAVES_CSV
     if count is None or count >= len(_waves()):
         return str(src)
-    from mi_gems.refcache import source_key
-    digest = source_key("ocean_waves", count, hashlib.sha256(src.read_bytes()).hexdigest())[:12]
+    digest = hashlib.sha256(src.read_bytes()).hexdigest()[:12]
     path = cache_dir() / f"ocean_waves_{count}_{digest}.csv"
     if not path.is_file():
         _waves().subset(count).to_csv(path)
@@ -178,132 +173,6 @@ def _tessellation_extra(ref_res, configs, times, size):
 
 
 # ---------------------------------------------------------------------------------------
-# shading: calibration of the up-welling body reflectance against the reference
-# ---------------------------------------------------------------------------------------
-_CAL: dict = {}
-
-
-def calibrated_upwelling() -> tuple:
-    """rho (r, g, b) matching the reference water body, from flat water seen from above.
-
-    Uses the reference scene's own sky and water medium objects; cached on disk by the
-    content of clear_sailing_reference.xml.
-    """
-    import mitsuba as mi
-    from mi_gems.paths import SCENES_DIR, cache_dir
-    from mi_gems import io as mio
-    from mi_gems.render import render
-    from mi_gems.ocean.water import upwelling_from_calibration
-    src = SCENES_DIR / "clear_sailing_reference.xml"
-    from mi_gems.refcache import source_key
-    digest = source_key("ocean_upwelling", hashlib.sha256(src.read_bytes()).hexdigest())[:16]
-    if digest in _CAL:
-        return _CAL[digest]
-    path = cache_dir() / f"ocean_upwelling_{digest}.json"
-    if path.is_file():
-        try:
-            _CAL[digest] = tuple(json.loads(path.read_text())["rho"])
-            return _CAL[digest]
-        except (OSError, ValueError, KeyError):
-            pass
-    ref = mi.load_file(str(src), width=4, height=4, spp=1, sun_scale="0", resolution="2",
-                       tessellation="uniform")
-    sky = ref.emitters()[0]
-    ocean = [s for s in ref.shapes() if s.id() == "ocean"][0]
-    medium = ocean.interior_medium()
-    T = mi.ScalarTransform4f
-
-    def flat(bsdf, interior=None, integrator="path", spp=256):
-        sea = {"type": "gerstner", "resolution": 2, "size": 2000.0, "amplitude_ratio": 0.0,
-               "bsdf": bsdf}
-        if interior is not None:
-            sea["interior"] = interior
-        return mi.load_dict({
-            "type": "scene", "integrator": {"type": integrator, "max_depth": 64,
-                                            "rr_depth": 16},
-            "camera": {"type": "perspective", "fov": 10.0,
-                       "to_world": T().look_at(origin=[0, 0, 10], target=[0, 0, 0],
-                                               up=[0, 1, 0]),
-                       "sampler": {"type": "independent", "sample_count": spp},
-                       "film": {"type": "hdrfilm", "width": 8, "height": 8,
-                                "rfilter": {"type": "box"}}},
-            "sky": sky, "sea": sea})
-    L_ref = render(flat({"type": "dielectric", "int_ior": 1.333, "ext_ior": 1.0}, medium,
-                        "volpath", 2048), seed=11)
-    L0 = render(flat({"type": "ocean_water", "fresnel": "exact", "upwelling": 0.0}), seed=12)
-    L1 = render(flat({"type": "ocean_water", "fresnel": "exact", "upwelling": 1.0},
-                     spp=1024), seed=13)
-    rho = tuple(float(v) for v in upwelling_from_calibration(L_ref, L0, L1))
-    with mio.atomic_path(path) as tmp:
-        Path(tmp).write_text(json.dumps({"rho": rho}))
-    _CAL[digest] = rho
-    return rho
-
-
-class _WaterRender(Render):
-    """Render of clear_sailing.xml whose up-welling rho is calibrated when first loaded
-    (the last image is kept for the case's ``extra`` table)."""
-
-    def run_loaded(self, scene):
-        img = super().run_loaded(scene)
-        self.__dict__["_last"] = img
-        return img
-
-    def load(self):
-        from mi_gems.render import load_scene
-        rho = calibrated_upwelling()
-        return load_scene(self.scene, size=self.size, spp=self.spp,
-                          upwelling=f"{rho[0]:.6g}, {rho[1]:.6g}, {rho[2]:.6g}", **self.params)
-
-
-def _view_params(elev_deg: float) -> dict:
-    cam_z = 5.0
-    return {"cam_z": cam_z, "target_y": -20.0 + cam_z / math.tan(math.radians(elev_deg)),
-            "sun_scale": 0, "time": TIME}
-
-
-def _shading_points(elev, exps, size, spp):
-    vp = _view_params(elev)
-    pts = []
-    for e in exps:
-        pts.append(Point(family="schlick", label=f"p={e:g}", x={"exponent": e},
-                         job=_WaterRender("clear_sailing.xml", spp=spp, size=size,
-                                          params={**vp, "fresnel": "schlick", "exponent": e,
-                                                  "glossy_weight": 0.0})))
-    pts.append(Point(family="exact", label="exact", x={"exponent": float("nan")},
-                     job=_WaterRender("clear_sailing.xml", spp=spp, size=size,
-                                      params={**vp, "fresnel": "exact",
-                                              "glossy_weight": 0.0})))
-    return pts
-
-
-def _shading_extra(elev, ref_full, ref_quick, pts_full, pts_quick):
-    def extra(quick: bool) -> dict:
-        from mi_gems import metrics
-        from mi_gems.validate import reference_image
-        ref = ref_quick if quick else ref_full
-        pts = pts_quick if quick else pts_full
-        ref_img, _ = reference_image(ref)
-        rows = []
-        for pt in pts:
-            img = pt.job.__dict__.get("_last")
-            if img is None:
-                img = pt.job.run_loaded(pt.job.load())
-            rows.append({"label": pt.label, "exponent": pt.x["exponent"],
-                         "relmse": metrics.relmse(img, ref_img),
-                         "flip": metrics.flip(img, ref_img, hdr=True)[0],
-                         "mean_ratio": float(img[..., :3].mean() / max(ref_img[..., :3].mean(),
-                                                                       1e-12))})
-        sch = [r for r in rows if r["label"] != "exact"]
-        best = min(sch, key=lambda r: r["flip"])
-        best_rel = min(sch, key=lambda r: r["relmse"])
-        return {"view_elevation_deg": elev, "upwelling_rho": list(calibrated_upwelling()),
-                "best_exponent_flip": best["exponent"], "best_exponent_relmse":
-                best_rel["exponent"], "rows": rows}
-    return extra
-
-
-# ---------------------------------------------------------------------------------------
 def cases():
     size, qsize = (128, 72), (80, 45)
     spp, qspp = 16, 8
@@ -346,23 +215,4 @@ def cases():
         reference=ref, quick_reference=qref,
         points=wave_pts((5, 10, 20, 30, 45), (50, 100, 150, 200, 300), size, spp),
         quick_points=wave_pts((10, 45), (75,), qsize, qspp)))
-
-    ssize, qssize = (128, 72), (48, 27)
-    sref_spp, qsref_spp = 1024, 64
-    exps, qexps = (1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 8.0), (3.0, 5.0)
-    for elev in (10.0, 30.0, 60.0):
-        vp = _view_params(elev)
-        r_full = Render("clear_sailing_reference.xml", spp=sref_spp, size=ssize, params=vp)
-        r_quick = Render("clear_sailing_reference.xml", spp=qsref_spp, size=qssize, params=vp)
-        p_full = _shading_points(elev, exps, ssize, 64)
-        p_quick = _shading_points(elev, qexps, qssize, 8)
-        out.append(Case(
-            name=f"ocean_shading_e{int(elev):02d}",
-            description=f"ocean_water (Schlick exponent sweep, exact Fresnel) vs dielectric "
-                        f"water over a scattering medium (volpath), view {elev:g} deg below "
-                        f"the horizon, sky only; up-welling rho calibrated at the zenith.",
-            reference=r_full, quick_reference=r_quick,
-            points=p_full, quick_points=p_quick, x_axis="exponent",
-            extra=_shading_extra(elev, r_full, r_quick, p_full, p_quick)))
     return out
-

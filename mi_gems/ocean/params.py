@@ -121,6 +121,8 @@ WATER_SPEC = [
           "along the mirror direction occluded by a 2-D copy of 'occluder', sun highlight "
           "occluded by its depth map from the sun (needs 'environment')",
           choices=("traced", "realtime")),
+    Param("occlusion", bool, True, "realtime: hide the reflections behind 'occluder' (false: "
+          "the sky and sun are reflected through the boat, the naive look)"),
     Param("billboard_resolution", int, 128, "realtime: texels along the 2-D copy's longer "
           "side", range=(4, 4096)),
     Param("billboard_spp", int, 16, "realtime: path-traced samples per texel of the copy",

@@ -38,7 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ["Sun", "sun_of_environment", "environment_copy", "sky_without_sun_dr",
-           "Billboard", "SunShadowMap", "occluder_scene", "occluder_bbox"]
+           "Billboard", "SunShadowMap", "occluder_scene", "occluder_bbox", "OccluderScenes"]
 
 
 # ---------------------------------------------------------------------------------------
@@ -148,14 +148,14 @@ def sky_without_sun_dr(env, sun: Sun | None, direction):
     L = env.eval(si)
     if sun is None:
         return L, mi.Color3f(0.0)
-    s = mi.Vector3f(*[float(c) for c in sun.direction])
+    s = _opq3(sun.direction)
     c = dr.dot(direction, s)
-    edge = math.cos(1.3 * sun.radius)
-    inside = c > edge
+    cos_edge, sin_edge = _opq(math.cos(1.3 * sun.radius)), _opq(math.sin(1.3 * sun.radius))
+    inside = c > cos_edge
     # push the direction out of the disk, along the great circle away from the sun
     t = dr.normalize(direction - c * s)
     t = dr.select(dr.squared_norm(direction - c * s) > 1e-20, t, mi.Vector3f(1, 0, 0))
-    out = math.cos(1.3 * sun.radius) * s + math.sin(1.3 * sun.radius) * t
+    out = cos_edge * s + sin_edge * t
     si2 = dr.zeros(mi.SurfaceInteraction3f)
     si2.wi = -out
     L_out = env.eval(si2, inside)
@@ -172,18 +172,70 @@ def occluder_scene(shape, geometry=None, environment=None):
     structure then sees the shape's current transform), lit by ``environment`` if given.
     An ``instance`` needs its ``shapegroup`` (``geometry``) in the scene too."""
     import mitsuba as mi
-    d = {"type": "scene", "occluder": shape}
+    # keyed by the objects' own ids: load_dict renames the objects it is given, and the
+    # boat must stay e.g. 'ship' in the main scene's parameters
+    d = {"type": "scene", (shape.id() or "occluder"): shape}
     if geometry is not None:
-        d["occluder_geometry"] = geometry
+        d[geometry.id() or "occluder_geometry"] = geometry
     if environment is not None:
-        d["environment"] = environment
+        d["_environment_copy"] = environment
     return mi.load_dict(d)
+
+
+class OccluderScenes:
+    """The boat's two small scenes, kept across rebuilds: alone (the depth map) and lit by
+    a copy of the environment (the 2-D copy).  A new scene would bake a new acceleration
+    structure into the kernels and recompile them at every frame; :meth:`refresh`
+    rebuilds the acceleration structures in place instead (the shape's current
+    transform), and replaces the lit scene only when the environment changed."""
+
+    def __init__(self, shape, geometry=None):
+        self.shape, self.geometry = shape, geometry
+        self.alone = occluder_scene(shape, geometry)
+        self.lit = None
+        self._env_ids = None
+
+    def refresh(self, environment, env_ids=None):
+        import mitsuba as mi
+        if self.lit is None or env_ids != self._env_ids:
+            self.env_copy = environment_copy(environment)
+            self.lit = occluder_scene(self.shape, self.geometry, self.env_copy)
+            self._env_ids = env_ids
+            fresh = [self.alone]
+        else:
+            fresh = [self.alone, self.lit]
+        prefix = (self.shape.id() or "occluder") + "."
+        for sc in fresh:                    # rebuild the acceleration structure in place
+            params = mi.traverse(sc)
+            keys = [k for k in params.keys() if k.startswith(prefix)]
+            for k in keys:
+                params.set_dirty(k)
+            params.update()
+        # the environment's bounding sphere (a literal in the kernels) must not follow
+        # the boat: give it a fixed one
+        if not hasattr(self, "_anchor"):
+            self._anchor = mi.load_dict({"type": "scene", "a": {"type": "sphere",
+                                                                "radius": 1e4}})
+        self.env_copy.set_scene(self._anchor)
 
 
 def occluder_bbox(scene) -> tuple[np.ndarray, np.ndarray]:
     b = scene.bbox()
     return (np.array(b.min, np.float64).reshape(-1)[:3],
             np.array(b.max, np.float64).reshape(-1)[:3])
+
+
+def _opq(x):
+    """A kernel parameter (an opaque width-1 Float), not a literal: a new value at the next
+    frame must not change the kernel's code and recompile it."""
+    import drjit as dr
+    import mitsuba as mi
+    return dr.opaque(mi.Float, float(x))
+
+
+def _opq3(v, cls=None):
+    import mitsuba as mi
+    return (cls or mi.Vector3f)(_opq(v[0]), _opq(v[1]), _opq(v[2]))
 
 
 def _corners(lo, hi) -> np.ndarray:
@@ -245,13 +297,14 @@ class Billboard:
         pad = 0.02 * max(np.ptp(qu), np.ptp(qv), 1e-3)
         u0, u1 = qu.min() - pad, qu.max() + pad
         v0, v1 = qv.min() - pad, qv.max() + pad
-        n = self.resolution
-        aspect = (u1 - u0) / max(v1 - v0, 1e-9)
-        nu = max(4, int(round(n * min(aspect, 4.0) if aspect > 1 else n)))
-        nv = max(4, int(round(n / min(aspect, 4.0) if aspect < 1 else n)))
-        nu, nv = min(nu, 4 * n), min(nv, 4 * n)
+        # a fixed n x n texture stretched over the rectangle: its size never changes the
+        # kernels, and the frame enters them as parameters, not literals
+        nu = nv = self.resolution
         self.frame = (c, nrm, right, up, float(u0), float(u1), float(v0), float(v1))
         self.sea_z = float(sea_z)
+        self._k = {"C": _opq3(c, mi.Point3f), "N": _opq3(nrm), "R": _opq3(right),
+                   "U": _opq3(up), "u0": _opq(u0), "du": _opq(1.0 / (u1 - u0)),
+                   "v1": _opq(v1), "dv": _opq(1.0 / (v1 - v0)), "z": _opq(sea_z - 1e-3)}
         # rays: texel jitter x spp, from the mirrored eye through the plane point, started
         # where they cross the sea plane (only the boat above the water is copied)
         spp = self.spp
@@ -291,17 +344,13 @@ class Billboard:
         import mitsuba as mi
         if self.empty or self.texture is None:
             return mi.Color3f(0.0), mi.Float(0.0)
-        c, nrm, right, up, u0, u1, v0, v1 = self.frame
-        C = mi.Point3f(*[float(x) for x in c])
-        N = mi.Vector3f(*[float(x) for x in nrm])
-        den = dr.dot(r, N)
-        t = dr.dot(C - p, N) / dr.select(dr.abs(den) > 1e-9, den, 1e-9)
+        k = self._k
+        den = dr.dot(r, k["N"])
+        t = dr.dot(k["C"] - p, k["N"]) / dr.select(dr.abs(den) > 1e-9, den, 1e-9)
         q = p + t * r
-        qu = dr.dot(q - C, mi.Vector3f(*[float(x) for x in right]))
-        qv = dr.dot(q - C, mi.Vector3f(*[float(x) for x in up]))
-        u = (qu - u0) / (u1 - u0)
-        v = (v1 - qv) / (v1 - v0)
-        ok = (t > 0) & (u >= 0) & (u <= 1) & (v >= 0) & (v <= 1) & (q.z > self.sea_z - 1e-3)
+        u = (dr.dot(q - k["C"], k["R"]) - k["u0"]) * k["du"]
+        v = (k["v1"] - dr.dot(q - k["C"], k["U"])) * k["dv"]
+        ok = (t > 0) & (u >= 0) & (u <= 1) & (v >= 0) & (v <= 1) & (q.z > k["z"])
         val = self.texture.eval(mi.Point2f(u, v), ok)
         a = dr.select(ok, val[3], 0.0)
         return dr.select(ok, mi.Color3f(val[0], val[1], val[2]), 0.0), a
@@ -342,6 +391,9 @@ class SunShadowMap:
         n = self.resolution
         self.frame = (a, b, w, float(u0), float(u1), float(v0), float(v1), float(top))
         self.texel = float(max((u1 - u0), (v1 - v0)) / n)
+        self._k = {"A": _opq3(a), "B": _opq3(b), "W": _opq3(w), "u0": _opq(u0),
+                   "du": _opq(1.0 / (u1 - u0)), "v0": _opq(v0), "dv": _opq(1.0 / (v1 - v0)),
+                   "top": _opq(top), "bias": _opq(1.5 * self.texel + 0.02)}
         uu = u0 + (np.arange(n) + 0.5) / n * (u1 - u0)
         vv = v0 + (np.arange(n) + 0.5) / n * (v1 - v0)
         U, V = np.meshgrid(uu, vv)
@@ -362,16 +414,13 @@ class SunShadowMap:
         import mitsuba as mi
         if self.empty or self.texture is None:
             return mi.Float(1.0)
-        a, b, w, u0, u1, v0, v1, top = self.frame
-        A = mi.Vector3f(*[float(x) for x in a])
-        B = mi.Vector3f(*[float(x) for x in b])
-        Wv = mi.Vector3f(*[float(x) for x in w])
+        k = self._k
         pd = mi.Vector3f(p)
-        u = (dr.dot(pd, A) - u0) / (u1 - u0)
-        v = (dr.dot(pd, B) - v0) / (v1 - v0)
-        depth_p = top - dr.dot(pd, Wv)
+        u = (dr.dot(pd, k["A"]) - k["u0"]) * k["du"]
+        v = (dr.dot(pd, k["B"]) - k["v0"]) * k["dv"]
+        depth_p = k["top"] - dr.dot(pd, k["W"])
         n = self.resolution
-        bias = 1.5 * self.texel + 0.02
+        bias = k["bias"]
         inside = (u >= 0) & (u <= 1) & (v >= 0) & (v <= 1)
         x, y = u * n - 0.5, v * n - 0.5
         x0, y0 = dr.floor(x), dr.floor(y)
