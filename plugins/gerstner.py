@@ -17,11 +17,12 @@ first frame (the time enters only as per-wave phase offsets reduced modulo 2 pi 
 float64).
 
 With ``tessellation="projected"`` give the camera as a child ``<ref id="camera"
-name="sensor"/>``.  The grid follows the camera: every update of the sea's parameters
-(``time`` every frame) re-reads the sensor's ``to_world`` and rebuilds the grid when it
-moved; a render after the camera moved with no such update raises an error (through
-``ocean_water``) instead of showing a stale grid -- set any sea parameter, or call
-``shape.set_camera(sensor)``.
+name="sensor"/>``.  The grid follows the camera: after every ``mi.traverse(scene).update()``
+the sea compares the sensor's transform, field of view and film size with those it was
+built for and rebuilds the grid (and the scene its acceleration structure) when they
+changed (:mod:`mi_gems.ocean.follow`); ``shape.set_camera(sensor)`` does it by hand.
+(A ``SceneParameters`` of the sensor alone, ``mi.traverse(sensor)``, does not reach the
+sea: traverse the scene.)
 
 ``antialias`` (default on) fades each wave out, per vertex, where its phase advances more
 than pi/2 per grid step and removes it at pi (Nyquist): the projected grid's far rows are
@@ -204,12 +205,14 @@ import numpy as np
 import drjit as dr
 import mitsuba as mi
 
+from mi_gems.jitutil import to_jit
 from mi_gems.params import ParamError, parse_props
 from mi_gems.registry import register_plugin
 from mi_gems.ocean import waves as W
 from mi_gems.ocean import grid as Gd
 from mi_gems.ocean import foam as Fm
 from mi_gems.ocean import foam_track  # noqa: F401  (registers the "foam" sequence kind)
+from mi_gems.ocean import follow
 from mi_gems.ocean.params import GERSTNER_SPEC as SPEC, waves_from_params, micro_mss
 
 
@@ -228,12 +231,6 @@ def rigid_matrix(plugin: str, transform) -> np.ndarray:
                          f"no scale, shear or mirror: wavelengths are metres); singular "
                          f"values {np.round(sv, 6).tolist()}")
     return m
-
-
-def _jit_ids(obj) -> tuple:
-    """The Dr.Jit variable indices of ``obj`` (a host-side identity that needs no
-    evaluation: a new value set through mi.traverse gets new variables)."""
-    return tuple(dr.detail.collect_indices(obj))
 
 
 class Gerstner(mi.Mesh):
@@ -273,8 +270,7 @@ class Gerstner(mi.Mesh):
         self.time = mi.Float64(p["time"])     # float64: 1e6 s + 1/30 s stays exact
         self._sensor = sensor
         self._camera = None
-        self._camera_ref = None               # the sensor transform the grid was built for
-        self._camera_ids = None
+        self._camera_state = None             # what the grid was built for (camera_state)
         self._faces_flipped = None
         self._steps = None
         self.foam_field = None
@@ -320,13 +316,10 @@ class Gerstner(mi.Mesh):
     def _set_base(self, x0: np.ndarray, y0: np.ndarray):
         """Store the undisplaced grid (local frame), its step vectors and the faces,
         oriented +z."""
-        self.x0 = mi.Float(np.ascontiguousarray(x0, dtype=np.float32))
-        self.y0 = mi.Float(np.ascontiguousarray(y0, dtype=np.float32))
-        dr.make_opaque(self.x0, self.y0)
+        # 64-byte-aligned uploads: a moved camera must not compile another kernel variant
+        self.x0, self.y0 = to_jit(x0, mi.Float), to_jit(y0, mi.Float)
         if self.p["antialias"]:
-            self._steps = tuple(mi.Float(np.ascontiguousarray(s, dtype=np.float32))
-                                for s in Gd.grid_steps(x0, y0, self.n))
-            dr.make_opaque(*self._steps)
+            self._steps = tuple(to_jit(s, mi.Float) for s in Gd.grid_steps(x0, y0, self.n))
         faces = Gd.grid_faces(self.n)
         # orientation: the geometric normal must point up (the water medium is below)
         a, b, c = faces[:, 0], faces[:, 1], faces[:, 2]
@@ -344,8 +337,7 @@ class Gerstner(mi.Mesh):
         if sensor is None:
             return
         self._sensor = sensor
-        self._camera_ref = sensor.world_transform()     # held: its indices stay unique
-        self._camera_ids = _jit_ids(self._camera_ref)
+        self._camera_state = Gd.camera_state(sensor)
         inv = np.linalg.inv(self.to_world_matrix)
         cam = Gd.camera_from_sensor(sensor, inv)
         self._camera = cam
@@ -361,19 +353,25 @@ class Gerstner(mi.Mesh):
             self._recompute()
 
     def camera_moved(self) -> bool:
-        """True when the sensor's transform changed since the grid was built (host-side,
-        usable while a kernel is being recorded)."""
-        if self._sensor is None or self._camera_ids is None:
+        """True when the sensor moved (or changed its field of view) since the grid was
+        built."""
+        if self._sensor is None or self._camera_state is None:
             return False
-        return _jit_ids(self._sensor.world_transform()) != self._camera_ids
+        return Gd.camera_state(self._sensor) != self._camera_state
 
-    def check_camera(self):
-        """Raise if a projected grid no longer matches its camera (see the docstring)."""
+    def sync_after_update(self):
+        """Called after every ``mi.traverse(...).update()`` that reaches this shape
+        (:mod:`mi_gems.ocean.follow`): a projected grid follows its camera, the realtime
+        reflection maps follow camera, boat and sun.  Returns the parameters it changed."""
+        changed = []
         if self.p["tessellation"] == "projected" and self.camera_moved():
-            raise RuntimeError(
-                f"gerstner '{self.id()}': the camera moved since the projected grid was built; "
-                "update any of the sea's parameters (e.g. params['<sea id>.time'] = t; "
-                "params.update()) or call set_camera() before rendering")
+            self.set_camera(update=True)
+            changed.append("vertex_positions")
+        else:
+            refresh = getattr(self._reflection, "refresh", None)
+            if callable(refresh):
+                refresh()
+        return changed
 
     def _recompute(self):
         """Displace the grid at the current time: one kernel, compiled once."""
@@ -426,7 +424,7 @@ class Gerstner(mi.Mesh):
             t = self.time
             if dr.width(t) != 1 or not np.isfinite(float(t[0])):
                 raise ParamError("gerstner", "time", "must be one finite float")
-        moved = self.camera_moved()
+        moved = self.p["tessellation"] == "projected" and self.camera_moved()
         if moved:
             self.set_camera(update=False)  # the grid follows the sensor
         if "time" in keys or moved:
@@ -464,5 +462,7 @@ class Gerstner(mi.Mesh):
                 f"tessellation={self.p['tessellation']}, time={float(self.time[0])}]")
 
 
+# every traversal update lets the sea follow its camera, boat and sun
+follow.install()
 # The vertex update is a Dr.Jit kernel over the whole grid: JIT variants only.
 register_plugin("shape", "gerstner", Gerstner, variants=lambda v: not v.startswith("scalar_"))

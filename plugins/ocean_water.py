@@ -25,8 +25,8 @@ Reflections (``reflection``):
   never sampled by next-event estimation); the BSDF keeps the up-welling and foam lobes.
   It needs the BSDF on a ``gerstner`` shape that has a ``sensor`` (the billboard faces
   the camera).  The copy and the depth map are rebuilt when the camera, the occluder or
-  the sun changes, at the sea's next update (every ``time`` step); a render after such a
-  change without an update raises an error instead of showing stale maps.
+  the sun changed, after every ``mi.traverse(scene).update()`` and every ``time`` step
+  (:mod:`mi_gems.ocean.follow`).
 
 .. pluginparameters::
 
@@ -78,7 +78,7 @@ Reflections (``reflection``):
 
  * - billboard_spp
    - |integer|
-   - realtime: path-traced samples per texel of the copy (Default: 16). Accepted: [1, 4096].
+   - realtime: path-traced samples per texel of the copy (Default: 4). Accepted: [1, 4096].
 
  * - shadow_resolution
    - |integer|
@@ -123,6 +123,7 @@ from mi_gems.params import ParamError, parse_props
 from mi_gems.registry import register_plugin
 from mi_gems.ocean import water as Wt
 from mi_gems.ocean import reflection as Rf
+from mi_gems.ocean.grid import camera_state
 from mi_gems.ocean.params import WATER_SPEC as SPEC
 
 
@@ -140,8 +141,21 @@ def _hash2(p):
     return mi.Point2f(a, b)
 
 
-def _jit_ids(values) -> tuple:
-    return tuple(dr.detail.collect_indices(values))
+def _state(obj) -> bytes:
+    """The values of every traversed parameter of ``obj`` as bytes (compared by value,
+    outside kernel recording: what the realtime maps were built for)."""
+    if obj is None:
+        return b""
+    params = mi.traverse(obj)
+    out = []
+    for k in sorted(params.keys()):
+        v = params[k]
+        v = v.matrix if hasattr(v, "matrix") else v
+        try:
+            out.append(k.encode() + np.array(v, dtype=np.float64).tobytes())
+        except (TypeError, ValueError):
+            out.append(k.encode() + repr(v).encode())
+    return b"|".join(out)
 
 
 class OceanWater(mi.BSDF):
@@ -274,17 +288,7 @@ class OceanWater(mi.BSDF):
         r = 2.0 * dr.dot(si.wi, n) * n - si.wi
         return Wt.mirror_above_geometry(r, si.to_local(si.n))
 
-    def _check(self):
-        """Host-side, while a kernel is recorded: refuse to render stale geometry.  (Dr.Jit
-        records every live instance in a call, so this also runs when another scene is
-        rendered; it is silent while the maps are being built.)"""
-        if self._building:
-            return
-        for sh in self._live_shapes():
-            sh.check_camera()
-
     def _setup(self, si, active=True):
-        self._check()
         n = self._normal(si)
         cos_o = dr.dot(si.wi, n)
         F = self._fresnel(cos_o)
@@ -395,51 +399,47 @@ class OceanWater(mi.BSDF):
         return dr.select(active, value, 0.0), dr.select(active, pdf, 0.0)
 
     # -- realtime reflections -------------------------------------------------------
-    def _state_ids(self, shape):
-        """What the maps depend on: camera, occluder, environment (Dr.Jit identities)."""
-        vals = [shape._sensor.world_transform() if shape._sensor is not None else None]
-        for obj in (self.occluder, self.environment):
-            if obj is not None:
-                params = mi.traverse(obj)
-                vals += [params[k] for k in params.keys()]
-        return vals, _jit_ids([v for v in vals if v is not None])
+    def _state_of(self, shape) -> bytes:
+        """What the maps depend on: camera, occluder, environment (values)."""
+        cam = camera_state(shape._sensor) if shape._sensor is not None else b""
+        return b"#".join([cam, _state(self.occluder), _state(self.environment)])
 
     def refresh_maps(self, shape, force: bool = False):
         """(Re)build the sun, the 2-D copy and the depth map when what they depend on
-        changed (or ``force``)."""
+        changed (or ``force``).  The sea calls it after every time step and every
+        ``mi.traverse(...).update()`` (:mod:`mi_gems.ocean.follow`)."""
         if not self.realtime:
             return
         if shape._sensor is None:
             raise ParamError("ocean_water", "reflection", "= 'realtime' needs the sea to have "
                              "the camera as a child: <ref id=\"...\" name=\"sensor\"/>")
-        vals, ids = self._state_ids(shape)
-        if not force and self._maps is not None and self._maps["ids"] == ids:
+        if abs(shape.to_world_matrix[2, 2] - 1.0) > 1e-6:
+            raise ParamError("ocean_water", "reflection", "= 'realtime' needs a horizontal sea "
+                             "(the gerstner shape's to_world must keep z up)")
+        state = self._state_of(shape)
+        if not force and self._maps is not None and self._maps["state"] == state:
             return
         self._building = True
         try:
-            self._build_maps(shape, vals, ids)
-            # what the maps were built for, read after building: rebuilding the small
-            # scenes' acceleration structures refreshes the occluder's own variables
-            self._maps["hold"], self._maps["ids"] = self._state_ids(shape)
+            self._build_maps(shape)
+            # what the maps were built for, read after building (the small scenes'
+            # acceleration structures were rebuilt from the occluder's current values)
+            self._maps["state"] = self._state_of(shape)
         finally:
             self._building = False
 
-    def _build_maps(self, shape, vals, ids):
+    def _build_maps(self, shape):
         m = shape.to_world_matrix
         sea_z = float(m[2, 3])
         eye = np.array(shape._sensor.world_transform().matrix, np.float64).reshape(4, 4)[:3, 3]
         sun = Rf.sun_of_environment(self.environment)
-        maps = {"ids": ids, "hold": vals, "sun": sun, "billboard": None, "shadow": None}
-        if sun is not None:                     # kernel parameters, not literals
-            maps["sun_direction"] = mi.Vector3f(*[dr.opaque(mi.Float, float(c))
-                                                  for c in sun.direction])
-            maps["sun_irradiance"] = mi.Color3f(*[dr.opaque(mi.Float, float(c))
-                                                  for c in sun.irradiance])
+        maps = {"sun": sun, "billboard": None, "shadow": None}
+
         if self.occluder is not None and self.p["occlusion"]:
             if self._occluder_scenes is None:
                 self._occluder_scenes = Rf.OccluderScenes(self.occluder, self.occluder_geometry)
             scenes = self._occluder_scenes
-            scenes.refresh(self.environment, self._env_ids())
+            scenes.refresh(self.environment, _state(self.environment))
             bb = Rf.Billboard(self.p["billboard_resolution"], self.p["billboard_spp"])
             bb.build(scenes.lit, eye, sea_z)
             maps["billboard"] = bb
@@ -449,21 +449,11 @@ class OceanWater(mi.BSDF):
                 maps["shadow"] = sm
         self._maps = maps
 
-    def _env_ids(self):
-        params = mi.traverse(self.environment)
-        return _jit_ids([params[k] for k in params.keys()])
 
     def realtime_radiance(self, si, active=True):
         """The realtime reflection term at a sea hit (the emitter's eval)."""
         if self._building or self._maps is None:
             return mi.Color3f(0.0)             # recorded while the maps are being built
-        self._check()
-        for sh in self._live_shapes():
-            if self._state_ids(sh)[1] != self._maps["ids"]:
-                raise RuntimeError(
-                    f"ocean_water: the camera, the occluder or the environment changed since "
-                    f"the realtime reflection maps were built; update the sea's parameters "
-                    f"(e.g. params['{sh.id()}.time'] = t; params.update()) before rendering")
         maps = self._maps
         n = self._normal(si)
         cos_o = dr.dot(si.wi, n)
@@ -500,8 +490,8 @@ class OceanWater(mi.BSDF):
         if sun is not None:
             vis = maps["shadow"].visibility_dr(si.p) if maps["shadow"] is not None \
                 else mi.Float(1.0)
-            s = maps["sun_direction"]
-            E = maps["sun_irradiance"]
+            s = sun.packed.vec("direction")     # kernel parameters, not literals
+            E = sun.packed.vec("irradiance", mi.Color3f)
             L_sun = (1.0 - self.g) * F * disk        # a mirror: the disk along r
             if self.has_roughness:              # rough: the sun through the lobe, analytic
                 v_r, _ = self._rough(si, si.to_local(s), n, alpha)  # F(wi.m) D G / (4 cos_o)

@@ -63,10 +63,15 @@
     </emitter>
 
     <!-- ===================== ship: BEGIN (one block; id="ship" must remain) ==============
-         The ship is an instance: mi.traverse exposes ship.to_world, which the boat
-         simulation (mi_gems.sim, clear_sailing.anim.json) sets every frame; its local
-         frame has the keel centre at the origin, x along the beam, y along the length,
-         z up.  clear_sailing.xml's sea refers to it (its reflection): it comes first. -->
+         The ship is an instance of the shapegroup ship_geometry: mi.traverse exposes
+         ship.to_world, which the boat simulation (mi_gems.sim, clear_sailing.anim.json)
+         sets every frame.  clear_sailing.xml's sea refers to both (the ship's reflection),
+         so the block comes before the sea. -->
+    <!-- the ship (mi_gems.ship; `mi-gems ship build` writes its files): a lofted hull with
+         keel, deck, bulwarks and gun ports (closed: the boat simulation clips it against the
+         waves), masts, yards and bowsprit, painted through vertex colours.  Local frame:
+         keel bottom at midship at the origin, x starboard, y forward (bow), z up; the
+         design waterline is z = 2.6, so z = -2.6 floats it on the mean sea level. -->
     <shape type="shapegroup" id="ship_geometry">
         <shape type="ply" id="ship_hull">
             <string name="filename" value="data/ship_hull.ply"/>

@@ -427,32 +427,36 @@ def _scene_with_projected_sea(yaw_deg=0.0):
 
 
 def test_projected_grid_follows_the_camera():
+    """The camera moves through mi.traverse: the grid follows at params.update(), whether
+    or not the sea's own parameters change in the same update, in either order."""
     from mi_gems.validation.case_ocean import primary_hits
     scene = mi.load_dict(_scene_with_projected_sea())
     params = mi.traverse(scene)
-    hit0, _, _ = primary_hits(scene)
-    # pixels below the horizon see the sea
     w, h = 24, 16
-    rows = np.repeat(np.arange(h), w)
-    below = rows > h // 2 + 1
-    assert hit0[below].all()
-    # turn the camera by 120 degrees: the old grid lies outside the new view
+    below = np.repeat(np.arange(h), w) > h // 2 + 1      # pixels below the horizon
+    assert primary_hits(scene)[0][below].all()
     T = mi.ScalarTransform4f
-    params["camera.to_world"] = T().look_at(origin=[0, 0, 4.0], target=[40 * math.sin(2.1), 40 * math.cos(2.1), 0],
-                                            up=[0, 0, 1])
+
+    def look(a):
+        return T().look_at(origin=[0, 0, 4.0], target=[40 * math.sin(a), 40 * math.cos(a), 0],
+                           up=[0, 0, 1])
+    # turn by 120 degrees: the old grid lies outside the new view ...
+    sea = [s for s in scene.shapes() if s.id() == "ocean"][0]
+    old_x0 = np.array(sea.x0).copy()
+    params["camera.to_world"] = look(2.1)
     params.update()
-    stale, _, _ = primary_hits(scene)
-    assert not stale[below].all()                  # a stale grid: this is what must not render
-    with pytest.raises(RuntimeError) as err:
-        mi.render(scene, spp=1)
-    assert "the camera moved since the projected grid was built" in _chain(err.value)
-    # any update of the sea (here its time) makes the grid follow the sensor
-    params["ocean.time"] = 0.5
-    params.update()
-    hit1, _, _ = primary_hits(scene)
-    assert hit1[below].all()
-    img = np.array(mi.render(scene, spp=1))
-    assert np.all(np.isfinite(img))
+    assert np.abs(np.array(sea.x0) - old_x0).max() > 1.0      # ... and was rebuilt
+    assert primary_hits(scene)[0][below].all()
+    # camera and time in one update, in both orders
+    for k, (first, second) in enumerate((("camera.to_world", "ocean.time"),
+                                         ("ocean.time", "camera.to_world"))):
+        vals = {"camera.to_world": look(-1.0 - k), "ocean.time": 0.5 + k}
+        params[first] = vals[first]
+        params[second] = vals[second]
+        params.update()
+        assert not sea.camera_moved()
+        assert primary_hits(scene)[0][below].all()
+    assert np.all(np.isfinite(np.array(mi.render(scene, spp=1))))
 
 
 @pytest.mark.parametrize("cfg", [dict(roughness=0.25), dict(roughness=0.15, fresnel="exact"),

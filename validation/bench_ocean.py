@@ -7,7 +7,13 @@
 * ``kernels_compiled_over_frames``: JIT kernels compiled over N animated frames (time
   update + a small render each) after the first -- the target is 0;
 * ``projected_grid_ms``: recomputing Johanson's projected grid for a moved camera;
-* ``height_at_ms``: the floating-body query (64 points, 12 fixed-point iterations).
+* ``height_at_ms``: the floating-body query (64 points, 12 fixed-point iterations);
+* ``foam_step_ms``: one step of the foam law on the default 256^2 patch (45 waves);
+* ``realtime_maps_ms``: rebuilding ``ocean_water``'s realtime reflection maps (the 2-D copy
+  of the ship, path traced, and its depth map from the sun), what a moving boat costs
+  per frame.
+
+The update figures are taken with foam off and traced reflections (the shape alone).
 """
 from __future__ import annotations
 
@@ -39,7 +45,7 @@ def bench_gerstner(quick: bool = False) -> dict:
 
     frames = 20 if quick else 100
     scene = mi.load_file(str(SCENES_DIR / "clear_sailing.xml"), width=32, height=18, spp=1,
-                         resolution=150)
+                         resolution=150, foam="false", reflection="traced")
     ocean = [s for s in scene.shapes() if s.id() == "ocean"][0]
     sp = mi.traverse(scene)
     op = mi.traverse(ocean)
@@ -82,7 +88,19 @@ def bench_gerstner(quick: bool = False) -> dict:
     height_at(waves, px, py, 1.0)
     h_ms = _median_ms(lambda i: height_at(waves, px, py, 1.0 + i * 0.03), 10 if quick else 50)
 
+    from mi_gems.ocean.foam import FoamField
+    ff = FoamField(waves)
+    ff.step(1.0)
+    foam_ms = _median_ms(lambda i: ff.step(1.0 + i / 15.0), 5 if quick else 20)
+    rt = mi.load_file(str(SCENES_DIR / "clear_sailing.xml"), width=32, height=18, spp=1,
+                      foam="false")
+    sea = [s for s in rt.shapes() if s.id() == "ocean"][0]
+    bsdf = sea.bsdf()
+    bsdf.refresh_maps(sea, force=True)
+    maps_ms = _median_ms(lambda i: bsdf.refresh_maps(sea, force=True), 3 if quick else 10)
+
     return {"resolution": 150, "waves": len(waves), "update_ms": upd,
+            "foam_step_ms_256x256": foam_ms, "realtime_maps_ms": maps_ms,
             "update_target_ms": 10.0, "update_ok": upd <= 10.0,
             "scene_update_ms": scn, "bvh_rebuild_ms": max(scn - upd, 0.0),
             "frames": frames, "kernels_compiled_over_frames": ks.compiled,

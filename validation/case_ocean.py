@@ -46,7 +46,8 @@ def _waves_file(count: int | None) -> str:
     src = SCENES_DIR / WAVES_CSV
     if count is None or count >= len(_waves()):
         return str(src)
-    digest = hashlib.sha256(src.read_bytes()).hexdigest()[:12]
+    from mi_gems.refcache import source_key
+    digest = source_key("ocean_waves", count, hashlib.sha256(src.read_bytes()).hexdigest())[:12]
     path = cache_dir() / f"ocean_waves_{count}_{digest}.csv"
     if not path.is_file():
         _waves().subset(count).to_csv(path)
@@ -101,8 +102,9 @@ def _sea_render(tessellation, resolution, wave_count=None, size=(96, 54), spp=8)
 # ---------------------------------------------------------------------------------------
 # screen-space geometric error of primary hits
 # ---------------------------------------------------------------------------------------
-def primary_hits(scene):
-    """(hit mask, distance, shading normal) of one ray through every pixel centre."""
+def pixel_center_hits(scene):
+    """(ray, surface interaction, width, height) of one ray through every pixel centre
+    (row-major) of the scene's first sensor."""
     import drjit as dr
     import mitsuba as mi
     sensor = scene.sensors()[0]
@@ -111,7 +113,13 @@ def primary_hits(scene):
     px = mi.Float(idx % w) + 0.5
     py = mi.Float(idx // w) + 0.5
     ray, _ = sensor.sample_ray(0.0, 0.5, mi.Point2f(px / w, py / h), mi.Point2f(0.5, 0.5))
-    si = scene.ray_intersect(ray)
+    return ray, scene.ray_intersect(ray), w, h
+
+
+def primary_hits(scene):
+    """(hit mask, distance, shading normal) of one ray through every pixel centre."""
+    import drjit as dr
+    _, si, _, _ = pixel_center_hits(scene)
     n = si.sh_frame.n
     dr.eval(si.t, n)
     valid = np.array(si.is_valid())

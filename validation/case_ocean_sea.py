@@ -32,8 +32,31 @@ import numpy as np
 
 from mi_gems.validate import Case, Computed, Point, Render
 
-SUN_BEHIND_SHIP = {"sun_x": 0.119, "sun_y": 0.993, "sun_z": 0.488}
-REFLECTION = {"wind_speed": 5, "foam": "false", "time": 12.5, **SUN_BEHIND_SHIP}
+CAMERA_XY = (0.0, -20.0)            # clear_sailing.xml's camera position (x, y)
+SUN_ELEVATION = 26.0                 # degrees, as in the bundled scene
+
+
+def _ship_xy() -> tuple:
+    """The ship's position (x, y) in clear_sailing.xml (its instance's translation)."""
+    import re
+    from mi_gems.paths import SCENES_DIR
+    text = (SCENES_DIR / "clear_sailing.xml").read_text()
+    m = re.search(r'<shape type="instance" id="ship">.*?<translate([^/]*)/>', text, re.S)
+    vals = dict(re.findall(r'(\w)="([-\d.eE+]+)"', m.group(1))) if m else {}
+    return float(vals.get("x", 0.0)), float(vals.get("y", 40.0))
+
+
+def sun_behind_ship() -> dict:
+    """The sun straight behind the ship as the camera sees it, SUN_ELEVATION up: its
+    reflection (the glitter) runs towards the camera through the ship's shadow."""
+    sx, sy = _ship_xy()
+    d = np.array([sx - CAMERA_XY[0], sy - CAMERA_XY[1]])
+    d /= np.linalg.norm(d)
+    z = math.tan(math.radians(SUN_ELEVATION))
+    return {"sun_x": round(float(d[0]), 4), "sun_y": round(float(d[1]), 4), "sun_z": round(z, 4)}
+
+
+REFLECTION = {"wind_speed": 5, "foam": "false", "time": 12.5, **sun_behind_ship()}
 WATER_ONLY_REFLECTS = {"fresnel": "exact", "upwelling": 0}
 WINDS = (4.0, 6.0, 8.0, 10.0, 12.0, 15.0, 20.0)
 QUICK_WINDS = (6.0, 10.0, 15.0)
@@ -209,15 +232,9 @@ def _monahan_image(winds):
 # ---------------------------------------------------------------------------------------
 def horizon_profile(scene) -> dict:
     """The sea's top edge per image column against the horizon row (pixel-centre rays)."""
-    import drjit as dr
     import mitsuba as mi
-    sensor = scene.sensors()[0]
-    w, h = [int(v) for v in sensor.film().crop_size()]
-    idx = dr.arange(mi.UInt32, w * h)
-    px = mi.Float(idx % w) + 0.5
-    py = mi.Float(idx // w) + 0.5
-    ray, _ = sensor.sample_ray(0.0, 0.5, mi.Point2f(px / w, py / h), mi.Point2f(0.5, 0.5))
-    si = scene.ray_intersect(ray)
+    from mi_gems.validation.case_ocean import pixel_center_hits
+    ray, si, w, h = pixel_center_hits(scene)
     ocean = [s for s in scene.shapes() if s.id() == "ocean"][0]
     hit = np.array(si.is_valid() & (si.shape == mi.ShapePtr(ocean))).reshape(h, w)
     other = np.array(si.is_valid()).reshape(h, w) & ~hit
@@ -273,10 +290,11 @@ def _frame_extra(size):
         import mitsuba as mi
         from mi_gems.paths import SCENES_DIR, cache_dir
         from mi_gems.io import atomic_path
-        csv = (SCENES_DIR / "data" / "clear_sailing_waves.csv").resolve()
+        data = (SCENES_DIR / "data").resolve()
         text = (SCENES_DIR / "clear_sailing.xml").read_text().replace(
             '<float name="wind_speed" value="$wind_speed"/>',
-            f'<string name="waves_file" value="{csv}"/>')
+            '<string name="waves_file" value="data/clear_sailing_waves.csv"/>').replace(
+            'value="data/', f'value="{data}/')          # the copy lives in the cache
         path = cache_dir() / "clear_sailing_issue7_waves.xml"
         with atomic_path(path) as tmp:
             with open(tmp, "w") as f:
@@ -308,7 +326,7 @@ def cases():
         reference=ref, quick_reference=qref, points=pts, quick_points=qpts,
         extra=_reflection_extra(ref, qref, pts, qpts)))
 
-    digest = source_digest(__file__)
+    digest = source_digest("foam")
     winds_ref = Computed(lambda: _monahan_image(WINDS), key=f"monahan1980|{WINDS}")
     qwinds_ref = Computed(lambda: _monahan_image(QUICK_WINDS), key=f"monahan1980|{QUICK_WINDS}")
 

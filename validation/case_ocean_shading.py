@@ -40,22 +40,15 @@ REF_SPP, QREF_SPP = 1024, 64
 SPP, QSPP = 64, 8
 
 
-def source_digest(*extra_files) -> str:
-    """Digest of the ocean maths and plugins, the two Clear Sailing scenes, this file and
-    ``extra_files`` (for cache keys of calibrations and computed references)."""
-    import mi_gems
-    import mi_gems.plugins as plugins
+def source_digest(*parts) -> str:
+    """Cache key of a calibration or computed figure: the whole mi_gems source
+    (:func:`mi_gems.refcache.source_key`), the two Clear Sailing scenes' bytes and
+    ``parts``."""
     from mi_gems.paths import SCENES_DIR
-    root = Path(mi_gems.__file__).parent
-    files = sorted((root / "ocean").glob("*.py")) + [
-        Path(plugins.__file__).parent / "gerstner.py",
-        Path(plugins.__file__).parent / "ocean_water.py", Path(__file__),
-        SCENES_DIR / "clear_sailing.xml", SCENES_DIR / "clear_sailing_reference.xml",
-        *map(Path, extra_files)]
-    h = hashlib.sha256()
-    for f in files:
-        h.update(f.name.encode() + (f.read_bytes() if f.is_file() else b"-"))
-    return h.hexdigest()[:16]
+    from mi_gems.refcache import source_key
+    scenes = [hashlib.sha256((SCENES_DIR / n).read_bytes()).hexdigest()
+              for n in ("clear_sailing.xml", "clear_sailing_reference.xml")]
+    return source_key("ocean", *scenes, *map(str, parts))[:16]
 
 
 # ---------------------------------------------------------------------------------------

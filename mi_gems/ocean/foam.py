@@ -39,6 +39,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..jitutil import to_jit
 from .waves import Waves, displace_dr, jacobian_dr
 
 __all__ = ["FoamParams", "FoamField", "steady_foam_dr", "opacity_dr", "decay_factor",
@@ -115,10 +116,9 @@ class FoamField:
         self.texel = self.p.size / n
         c = (np.arange(n) + 0.5) * self.texel - 0.5 * self.p.size
         X, Y = np.meshgrid(c + self.p.center[0], c + self.p.center[1])
-        self.x0 = mi.Float(X.reshape(-1).astype(np.float32))
-        self.y0 = mi.Float(Y.reshape(-1).astype(np.float32))
+        self.x0, self.y0 = to_jit(X, mi.Float), to_jit(Y, mi.Float)
         self.state = dr.zeros(mi.Float, n * n)
-        dr.make_opaque(self.x0, self.y0, self.state)
+        dr.make_opaque(self.state)
         self.step_index = None             # lattice index k of the state (time k dt)
         self.external = False              # stepped by a sequence track, not by the shape
         self._fade = mi.Float(0.0)
@@ -195,7 +195,7 @@ class FoamField:
         if idx.size == 0:
             return
         add = dr.zeros(mi.Float, self.n * self.n)
-        dr.scatter_add(add, mi.Float(val.astype(np.float32)), mi.UInt32(idx.astype(np.uint32)))
+        dr.scatter_add(add, to_jit(val, mi.Float), to_jit(idx, mi.UInt32))
         self.state = dr.clip(self.state + add, 0.0, 1.0)
         dr.eval(self.state)
 
@@ -239,20 +239,21 @@ class FoamField:
 
 
 def wake_points(waves: Waves, to_world_local: np.ndarray, prev_local: np.ndarray | None,
-                half_beam: float, half_length: float, t: float, dt: float, count: int = 32):
+                half_beam: float, half_length: float, t: float, dt: float, count: int = 32,
+                waterline: float = 0.0):
     """The waterline ring of a hull and the speed of each point relative to the water.
 
-    ``to_world_local``: the hull's current 4x4 placement in the SEA'S LOCAL frame (keel
-    centre at the origin, x beam, y length, z up); ``prev_local``: the placement one step
-    earlier (None: at rest).  The ring is the ellipse of the hull's half-beam and
-    half-length at the sea level.  Returns (x0, y0, speed): the base-plane points under
-    the ring (the horizontal Gerstner displacement inverted) and |v_hull - v_water| (m/s),
-    v_water the Gerstner particle velocity dP/dt there.
+    ``to_world_local``: the hull's current 4x4 placement in the SEA'S LOCAL frame (x beam,
+    y length, z up); ``prev_local``: the placement one step earlier (None: at rest).  The
+    ring is the ellipse of the hull's half-beam and half-length at height ``waterline`` of
+    the hull frame.  Returns (x0, y0, speed): the base-plane points under the ring (the
+    horizontal Gerstner displacement inverted) and |v_hull - v_water| (m/s), v_water the
+    Gerstner particle velocity dP/dt there.
     """
     from .waves import displace, height_at
     a = np.linspace(0.0, 2.0 * math.pi, int(count), endpoint=False)
-    ring = np.stack([half_beam * np.cos(a), half_length * np.sin(a), np.zeros_like(a),
-                     np.ones_like(a)], axis=0)
+    ring = np.stack([half_beam * np.cos(a), half_length * np.sin(a),
+                     np.full_like(a, float(waterline)), np.ones_like(a)], axis=0)
     P = (to_world_local @ ring)[:3].T
     if prev_local is not None and dt > 0:
         v_hull = (P - (prev_local @ ring)[:3].T) / dt

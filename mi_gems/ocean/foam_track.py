@@ -10,12 +10,12 @@ steps the foam of the ``gerstner`` shape ``ocean`` (which must have ``foam`` ena
 with the sequence's own step instead of the shape's lattice: every sub-step applies the
 foam law of :mod:`mi_gems.ocean.foam` at the sequence's clock.  ``wake`` (optional) adds
 foam along the waterline of a moving hull: at every frame, each of ``points`` points of
-the ellipse (``half_beam``, ``half_length``; defaults from the declaration's boat hull
-box) receives rate x frame time x min(1, speed / speed_scale) of foam in a Gaussian of
+the ellipse (``half_beam``, ``half_length`` at height ``waterline`` of the hull frame;
+defaults from the declaration's boat hull, mesh or box) receives rate x frame time x min(1, speed / speed_scale) of foam in a Gaussian of
 std ``radius`` m, ``speed`` being the hull's speed relative to the water particles
-there (the Gerstner orbital velocity).  The hull frame is the boat's: keel centre at the
-origin, x along the beam, y along the length.  List it after the boat simulation so that
-it sees the boat's new placement.
+there (the Gerstner orbital velocity).  The hull frame is the boat's (x along the beam,
+y along the length, z up).  List it after the boat simulation so that it sees the boat's
+new placement.
 """
 from __future__ import annotations
 
@@ -46,14 +46,10 @@ class FoamTrack:
         self.prev = None
         w = d.get("wake")
         if w is not None:
-            box = None
-            for s in ctx.decl.get("simulations", []):
-                if s.get("type") == "boat" and s.get("shape") == w.get("shape", "ship"):
-                    box = s.get("hull", {}).get("box")
-            hb = 0.5 * float(box[0]) if box else 2.0
-            hl = 0.5 * float(box[1]) if box else 6.0
+            hb, hl, zw = _hull_waterline(ctx.decl, w.get("shape", "ship"), ctx.base_dir)
             self.wake = {"shape": w.get("shape", "ship"), "half_beam": float(w.get("half_beam", hb)),
                          "half_length": float(w.get("half_length", hl)),
+                         "waterline": float(w.get("waterline", zw)),
                          "rate": float(w.get("rate", 4.0)),
                          "speed_scale": float(w.get("speed_scale", 1.0)),
                          "radius": float(w.get("radius", 0.6)), "points": int(w.get("points", 48))}
@@ -92,10 +88,37 @@ class FoamTrack:
         if self.prev is not None and tc > self.prev[1]:
             dt = tc - self.prev[1]
             x0, y0, speed = wake_points(self.ocean.waves, M, self.prev[0], self.wake["half_beam"],
-                                        self.wake["half_length"], tc, dt, self.wake["points"])
+                                        self.wake["half_length"], tc, dt, self.wake["points"],
+                                        self.wake["waterline"])
             amount = self.wake["rate"] * dt * np.minimum(1.0, speed / self.wake["speed_scale"])
             self.field.deposit(x0, y0, amount, self.wake["radius"])
         self.prev = (M, tc)
+
+
+def _hull_waterline(decl: dict, shape: str, base_dir: str) -> tuple:
+    """(half_beam, half_length, waterline z) of the boat simulation of ``shape`` in the
+    declaration: the extents of its hull mesh's vertices within 0.3 m of the calm-water
+    waterline of its mass (a box hull: its half sizes at z = 0); (2, 6, 0) without one."""
+    for s in decl.get("simulations", []):
+        if s.get("type") != "boat" or s.get("shape", "ship") != shape:
+            continue
+        hull = s.get("hull", {})
+        if "box" in hull:
+            return 0.5 * float(hull["box"][0]), 0.5 * float(hull["box"][1]), 0.0
+        if "mesh" in hull:
+            from ..sim.boat import Hull
+            h = Hull.from_declaration(hull, base_dir)
+            mass = float(s.get("params", {}).get("mass", 0.0))
+            try:
+                zw = h.draught_for_volume(mass / 1025.0) if mass > 0 else h.keel_z
+            except ValueError:
+                zw = h.keel_z
+            V = h.vertices
+            near = np.abs(V[:, 2] - zw) < 0.3
+            if near.sum() >= 3:
+                return (float(np.abs(V[near, 0]).max()), float(np.abs(V[near, 1]).max()),
+                        float(zw))
+    return 2.0, 6.0, 0.0
 
 
 def _register():

@@ -33,7 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Camera", "uniform_grid", "grid_faces", "grid_steps", "projected_grid",
+__all__ = ["Camera", "camera_state", "uniform_grid", "grid_faces", "grid_steps", "projected_grid",
            "frustum_sea_points", "camera_from_sensor", "Projector"]
 
 
@@ -106,6 +106,18 @@ def camera_from_sensor(sensor, world_to_local=None) -> Camera:
     near = float(params["near_clip"]) if "near_clip" in params else 0.01
     far = float(params["far_clip"]) if "far_clip" in params else 1e4
     return Camera(origin, forward, up, tx, tx / aspect, near, far)
+
+
+def camera_state(sensor) -> bytes:
+    """What a projected grid depends on: the sensor's transform, field of view and film
+    size, as bytes (compared by value, outside kernel recording)."""
+    import mitsuba as mi
+    m = np.array(sensor.world_transform().matrix, dtype=np.float64).reshape(4, 4)
+    params = mi.traverse(sensor)
+    fov = np.array(params["x_fov"], dtype=np.float64).reshape(-1) if "x_fov" in params \
+        else np.zeros(1)
+    size = np.array(sensor.film().size(), dtype=np.float64).reshape(-1)
+    return np.concatenate([m.reshape(-1), fov, size]).tobytes()
 
 
 def uniform_grid(size: float, resolution: int):

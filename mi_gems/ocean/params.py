@@ -125,7 +125,7 @@ WATER_SPEC = [
           "the sky and sun are reflected through the boat, the naive look)"),
     Param("billboard_resolution", int, 128, "realtime: texels along the 2-D copy's longer "
           "side", range=(4, 4096)),
-    Param("billboard_spp", int, 16, "realtime: path-traced samples per texel of the copy",
+    Param("billboard_spp", int, 4, "realtime: path-traced samples per texel of the copy",
           range=(1, 4096)),
     Param("shadow_resolution", int, 256, "realtime: texels per side of the boat's depth map "
           "from the sun", range=(4, 8192)),

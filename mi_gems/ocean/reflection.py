@@ -37,8 +37,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..jitutil import to_jit
+
 __all__ = ["Sun", "sun_of_environment", "environment_copy", "sky_without_sun_dr",
-           "Billboard", "SunShadowMap", "occluder_scene", "occluder_bbox", "OccluderScenes"]
+           "Billboard", "SunShadowMap", "occluder_scene", "occluder_bbox", "OccluderScenes",
+           "Packed"]
 
 
 # ---------------------------------------------------------------------------------------
@@ -50,6 +53,7 @@ class Sun:
     radius: float              # angular radius of the disk, rad
     radiance: np.ndarray       # rgb radiance of the disk above the sky beside it
     irradiance: np.ndarray     # rgb irradiance of the disk, radiance x solid angle
+    packed: object = None      # the same for the kernels (:class:`Packed`)
 
 
 def _eval_env(env, dirs: np.ndarray) -> np.ndarray:
@@ -102,7 +106,10 @@ def sun_of_environment(env) -> Sun | None:
     sky = _eval_env(env, _rotate_away(s, 1.5 * radius, 8)).mean(0)
     disk = np.maximum(l0 - sky, 0.0)
     omega = 2.0 * math.pi * (1.0 - math.cos(radius))
-    return Sun(s, radius, disk, disk * omega)
+    sun = Sun(s, radius, disk, disk * omega)
+    sun.packed = Packed(direction=s, irradiance=disk * omega,
+                        cos_edge=math.cos(1.3 * radius), sin_edge=math.sin(1.3 * radius))
+    return sun
 
 
 def environment_copy(env):
@@ -148,9 +155,10 @@ def sky_without_sun_dr(env, sun: Sun | None, direction):
     L = env.eval(si)
     if sun is None:
         return L, mi.Color3f(0.0)
-    s = _opq3(sun.direction)
+    k = sun.packed
+    s = k.vec("direction")
     c = dr.dot(direction, s)
-    cos_edge, sin_edge = _opq(math.cos(1.3 * sun.radius)), _opq(math.sin(1.3 * sun.radius))
+    cos_edge, sin_edge = k["cos_edge"], k["sin_edge"]
     inside = c > cos_edge
     # push the direction out of the disk, along the great circle away from the sun
     t = dr.normalize(direction - c * s)
@@ -225,17 +233,31 @@ def occluder_bbox(scene) -> tuple[np.ndarray, np.ndarray]:
             np.array(b.max, np.float64).reshape(-1)[:3])
 
 
-def _opq(x):
-    """A kernel parameter (an opaque width-1 Float), not a literal: a new value at the next
-    frame must not change the kernel's code and recompile it."""
-    import drjit as dr
-    import mitsuba as mi
-    return dr.opaque(mi.Float, float(x))
+class Packed:
+    """Named floats and 3-vectors uploaded as ONE evaluated Dr.Jit array and gathered in
+    the kernels: frame-dependent constants (a map's placement, the sun) that must not be
+    literals (a new value would change the kernel's code and recompile it) and must not
+    cost a kernel launch each either (as ``dr.opaque`` of many scalars would)."""
 
+    def __init__(self, **values):
+        import mitsuba as mi
+        flat, self.slots = [], {}
+        for name, v in values.items():
+            v = np.atleast_1d(np.asarray(v, np.float64)).reshape(-1)
+            self.slots[name] = (len(flat), v.size)
+            flat.extend(v.tolist())
+        self.buffer = to_jit(np.asarray(flat, np.float32), mi.Float)
 
-def _opq3(v, cls=None):
-    import mitsuba as mi
-    return (cls or mi.Vector3f)(_opq(v[0]), _opq(v[1]), _opq(v[2]))
+    def __getitem__(self, name):
+        import drjit as dr
+        import mitsuba as mi
+        i, n = self.slots[name]
+        vals = [dr.gather(mi.Float, self.buffer, mi.UInt32(i + k)) for k in range(n)]
+        return vals[0] if n == 1 else vals
+
+    def vec(self, name, cls=None):
+        import mitsuba as mi
+        return (cls or mi.Vector3f)(*self[name])
 
 
 def _corners(lo, hi) -> np.ndarray:
@@ -244,11 +266,13 @@ def _corners(lo, hi) -> np.ndarray:
 
 
 def _texture(data: np.ndarray, linear: bool = True):
-    """A clamped (bilinear or nearest) Dr.Jit texture of an H x W x C numpy array."""
+    """A clamped (bilinear or nearest) Dr.Jit texture of an H x W x C numpy array, from
+    64-byte-aligned memory (the render kernel reads it: see :mod:`mi_gems.jitutil`)."""
     import drjit as dr
     import mitsuba as mi
-    arr = np.ascontiguousarray(data, np.float32)
-    return mi.Texture2f(mi.TensorXf(arr), filter_mode=dr.FilterMode.Linear if linear
+    from ..jitutil import to_jit
+    tensor = mi.TensorXf(to_jit(data, mi.Float), tuple(np.shape(data)))
+    return mi.Texture2f(tensor, filter_mode=dr.FilterMode.Linear if linear
                         else dr.FilterMode.Nearest, wrap_mode=dr.WrapMode.Clamp)
 
 
@@ -302,9 +326,8 @@ class Billboard:
         nu = nv = self.resolution
         self.frame = (c, nrm, right, up, float(u0), float(u1), float(v0), float(v1))
         self.sea_z = float(sea_z)
-        self._k = {"C": _opq3(c, mi.Point3f), "N": _opq3(nrm), "R": _opq3(right),
-                   "U": _opq3(up), "u0": _opq(u0), "du": _opq(1.0 / (u1 - u0)),
-                   "v1": _opq(v1), "dv": _opq(1.0 / (v1 - v0)), "z": _opq(sea_z - 1e-3)}
+        self._k = Packed(C=c, N=nrm, R=right, U=up, u0=u0, du=1.0 / (u1 - u0), v1=v1,
+                         dv=1.0 / (v1 - v0), z=sea_z - 1e-3)
         # rays: texel jitter x spp, from the mirrored eye through the plane point, started
         # where they cross the sea plane (only the boat above the water is copied)
         spp = self.spp
@@ -326,8 +349,8 @@ class Billboard:
                               "hide_emitters": True})
         sampler = mi.load_dict({"type": "independent"})
         sampler.seed(seed, ii.size)
-        ray = mi.Ray3f(mi.Point3f(*[mi.Float(org[:, k].astype(np.float32)) for k in range(3)]),
-                       mi.Vector3f(*[mi.Float(dirs[:, k].astype(np.float32)) for k in range(3)]))
+        ray = mi.Ray3f(mi.Point3f(*[to_jit(org[:, k], mi.Float) for k in range(3)]),
+                       mi.Vector3f(*[to_jit(dirs[:, k], mi.Float) for k in range(3)]))
         L, valid, _ = integ.sample(mini, sampler, ray)
         rgb = np.array(L, np.float64).reshape(3, -1).T
         a = np.array(valid, np.float64)
@@ -345,11 +368,12 @@ class Billboard:
         if self.empty or self.texture is None:
             return mi.Color3f(0.0), mi.Float(0.0)
         k = self._k
-        den = dr.dot(r, k["N"])
-        t = dr.dot(k["C"] - p, k["N"]) / dr.select(dr.abs(den) > 1e-9, den, 1e-9)
+        C, N = k.vec("C", mi.Point3f), k.vec("N")
+        den = dr.dot(r, N)
+        t = dr.dot(C - p, N) / dr.select(dr.abs(den) > 1e-9, den, 1e-9)
         q = p + t * r
-        u = (dr.dot(q - k["C"], k["R"]) - k["u0"]) * k["du"]
-        v = (k["v1"] - dr.dot(q - k["C"], k["U"])) * k["dv"]
+        u = (dr.dot(q - C, k.vec("R")) - k["u0"]) * k["du"]
+        v = (k["v1"] - dr.dot(q - C, k.vec("U"))) * k["dv"]
         ok = (t > 0) & (u >= 0) & (u <= 1) & (v >= 0) & (v <= 1) & (q.z > k["z"])
         val = self.texture.eval(mi.Point2f(u, v), ok)
         a = dr.select(ok, val[3], 0.0)
@@ -391,15 +415,14 @@ class SunShadowMap:
         n = self.resolution
         self.frame = (a, b, w, float(u0), float(u1), float(v0), float(v1), float(top))
         self.texel = float(max((u1 - u0), (v1 - v0)) / n)
-        self._k = {"A": _opq3(a), "B": _opq3(b), "W": _opq3(w), "u0": _opq(u0),
-                   "du": _opq(1.0 / (u1 - u0)), "v0": _opq(v0), "dv": _opq(1.0 / (v1 - v0)),
-                   "top": _opq(top), "bias": _opq(1.5 * self.texel + 0.02)}
+        self._k = Packed(A=a, B=b, W=w, u0=u0, du=1.0 / (u1 - u0), v0=v0, dv=1.0 / (v1 - v0),
+                         top=top, bias=1.5 * self.texel + 0.02)
         uu = u0 + (np.arange(n) + 0.5) / n * (u1 - u0)
         vv = v0 + (np.arange(n) + 0.5) / n * (v1 - v0)
         U, V = np.meshgrid(uu, vv)
         org = U.reshape(-1, 1) * a + V.reshape(-1, 1) * b + top * w
-        ray = mi.Ray3f(mi.Point3f(*[mi.Float(org[:, k].astype(np.float32)) for k in range(3)]),
-                       mi.Vector3f(*[mi.Float(np.full(n * n, -w[k], np.float32)) for k in range(3)]))
+        ray = mi.Ray3f(mi.Point3f(*[to_jit(org[:, k], mi.Float) for k in range(3)]),
+                       mi.Vector3f(*[to_jit(np.full(n * n, -w[k]), mi.Float) for k in range(3)]))
         si = scene.ray_intersect_preliminary(ray)
         depth = np.where(np.array(si.is_valid()), np.array(si.t, np.float64), 1e30)
         self.depth = depth.reshape(n, n)
@@ -416,9 +439,9 @@ class SunShadowMap:
             return mi.Float(1.0)
         k = self._k
         pd = mi.Vector3f(p)
-        u = (dr.dot(pd, k["A"]) - k["u0"]) * k["du"]
-        v = (dr.dot(pd, k["B"]) - k["v0"]) * k["dv"]
-        depth_p = k["top"] - dr.dot(pd, k["W"])
+        u = (dr.dot(pd, k.vec("A")) - k["u0"]) * k["du"]
+        v = (dr.dot(pd, k.vec("B")) - k["v0"]) * k["dv"]
+        depth_p = k["top"] - dr.dot(pd, k.vec("W"))
         n = self.resolution
         bias = k["bias"]
         inside = (u >= 0) & (u <= 1) & (v >= 0) & (v <= 1)
