@@ -13,8 +13,8 @@
          upwelling, exponent: calibrated against the reference's water medium on
          calibration views apart from the views the validation reports on
          (validation/case_ocean.py; `mi-gems validate --case ocean_calibration`).
-         World frame: z up, metres.  Switches (-D): reflection=traced (path-trace the
-         reflections), foam=false, wind_speed, wind_direction, seed, time, tessellation,
+         World frame: z up, metres.  Switches (-D): fog=false, reflection=traced (path-trace
+         the reflections), foam=false, wind_speed, wind_direction, seed, time, tessellation,
          resolution, fresnel, exponent, upwelling, sun_scale=0 (sky only), sun_x/y/z (the
          direction towards the sun), cam_z, target_y.
          mi-gems render scenes_xml/clear_sailing.xml -o clear_sailing.exr -->
@@ -43,9 +43,19 @@
     <default name="cam_z" value="5"/>
     <default name="target_y" value="40"/>
     <default name="max_depth" value="6"/>
+    <default name="fog" value="true"/>
 
-    <integrator type="path">
-        <integer name="max_depth" value="$max_depth"/>
+    <!-- marine haze toward the horizon (the postfx fog stage, Hoffman & Preetham 2002, a
+         400 m boundary layer, visibility ~20 km); -D fog=false leaves the path tracer's
+         image untouched (what the validation compares with the reference) -->
+    <integrator type="fog">
+        <boolean name="enabled" value="$fog"/>
+        <vector name="up" x="0" y="0" z="1"/>
+        <float name="height" value="400"/>
+        <rgb name="mie" value="2e-4"/>
+        <integrator type="path">
+            <integer name="max_depth" value="$max_depth"/>
+        </integrator>
     </integrator>
 
     <sensor type="perspective" id="camera">

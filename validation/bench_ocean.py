@@ -45,7 +45,7 @@ def bench_gerstner(quick: bool = False) -> dict:
 
     frames = 20 if quick else 100
     scene = mi.load_file(str(SCENES_DIR / "clear_sailing.xml"), width=32, height=18, spp=1,
-                         resolution=150, foam="false", reflection="traced")
+                         resolution=150, foam="false", reflection="traced", fog="false")
     ocean = [s for s in scene.shapes() if s.id() == "ocean"][0]
     sp = mi.traverse(scene)
     op = mi.traverse(ocean)

@@ -18,7 +18,9 @@
   1 x N "image" of coverages.  ``extra``: the table (3 seeds x 3 times per wind).
 * ``ocean_frame``: ``clear_sailing.xml`` at its defaults beside its path-traced
   reference ``clear_sailing_reference.xml`` (same waves, foam and ship): the frame a user
-  sees.  ``extra``: the horizon row (per image column, the first row that sees the sea
+  sees.  The reference has no marine haze (the ``fog`` stage has its own case against
+  ``volpath``, case ``fog``), so the measured points turn it off; one point keeps it, to
+  show the frame as shipped.  ``extra``: the horizon row (per image column, the first row that sees the sea
   against the row where rays turn below the horizon: spikes above, gaps below, holes)
   with and without the grid's anti-aliasing, and the share of the projected grid's
   vertices that land in view with Johanson's uniform rows and with ours.
@@ -57,7 +59,7 @@ def sun_behind_ship() -> dict:
 
 
 REFLECTION = {"wind_speed": 5, "foam": "false", "time": 12.5, **sun_behind_ship()}
-WATER_ONLY_REFLECTS = {"fresnel": "exact", "upwelling": 0}
+WATER_ONLY_REFLECTS = {"fresnel": "exact", "upwelling": 0, "fog": "false"}
 WINDS = (4.0, 6.0, 8.0, 10.0, 12.0, 15.0, 20.0)
 QUICK_WINDS = (6.0, 10.0, 15.0)
 
@@ -282,7 +284,8 @@ def _frame_extra(size):
         sz = (240, 135) if quick else (480, 270)
         out = {"size": list(sz)}
         for aa in ("true", "false"):
-            sc = load_scene("clear_sailing.xml", size=sz, spp=1, antialias=aa, foam="false")
+            sc = load_scene("clear_sailing.xml", size=sz, spp=1, antialias=aa, foam="false",
+                            fog="false")
             out[f"horizon_antialias_{aa}"] = horizon_profile(sc)
             if aa == "true":
                 out["projected_grid"] = grid_use(sc)
@@ -301,7 +304,7 @@ def _frame_extra(size):
                 f.write(text)
         for aa in ("true", "false"):
             sc = mi.load_file(str(path), width=sz[0], height=sz[1], spp=1, foam="false",
-                              antialias=aa)
+                              antialias=aa, fog="false")
             out[f"issue7_waves_horizon_antialias_{aa}"] = horizon_profile(sc)
         return out
     return extra
@@ -352,11 +355,15 @@ def cases():
     qfref = Render("clear_sailing_reference.xml", spp=96, size=qfsize)
 
     def frame_pts(size, spps):
-        pts = [Point("clear_sailing.xml", f"defaults, spp={s}",
-                     Render("clear_sailing.xml", spp=s, size=size), {"spp": s}) for s in spps]
-        pts.append(Point("reflection=traced", f"spp={spps[-1]}",
+        nofog = {"fog": "false"}                # the reference has no haze
+        pts = [Point("clear_sailing.xml", f"defaults but fog=false, spp={s}",
+                     Render("clear_sailing.xml", spp=s, size=size, params=nofog), {"spp": s})
+               for s in spps]
+        pts.append(Point("reflection=traced", f"fog=false, spp={spps[-1]}",
                          Render("clear_sailing.xml", spp=spps[-1], size=size,
-                                params={"reflection": "traced"}), {"spp": spps[-1]}))
+                                params={**nofog, "reflection": "traced"}), {"spp": spps[-1]}))
+        pts.append(Point("with fog", f"defaults (the haze is not in the reference), spp={spps[0]}",
+                         Render("clear_sailing.xml", spp=spps[0], size=size), {"spp": spps[0]}))
         return pts
     out.append(Case(
         name="ocean_frame",

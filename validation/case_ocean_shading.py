@@ -145,7 +145,7 @@ def _reference(elev, t, quick):
 
 
 def _points(elev, t, quick):
-    vp = {**view_params(elev, t), "reflection": "traced"}
+    vp = {**view_params(elev, t), "reflection": "traced", "fog": "false"}
     size, spp = (QSIZE, QSPP) if quick else (SIZE, SPP)
     pts = [Point(family="schlick", label=f"p={e:g}", x={"exponent": e},
                  job=_WaterRender("clear_sailing.xml", spp=spp, size=size,
