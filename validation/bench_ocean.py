@@ -93,7 +93,7 @@ def bench_gerstner(quick: bool = False) -> dict:
     ff.step(1.0)
     foam_ms = _median_ms(lambda i: ff.step(1.0 + i / 15.0), 5 if quick else 20)
     rt = mi.load_file(str(SCENES_DIR / "clear_sailing.xml"), width=32, height=18, spp=1,
-                      foam="false")
+                      foam="false", fog="false")
     sea = [s for s in rt.shapes() if s.id() == "ocean"][0]
     bsdf = sea.bsdf()
     bsdf.refresh_maps(sea, force=True)
