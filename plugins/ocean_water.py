@@ -84,13 +84,11 @@ Reflections (``reflection``):
    - |integer|
    - realtime: texels per side of the boat's depth map from the sun (Default: 256). Accepted: [4, 8192].
 
- * - occluder
+ * - occluder, occluder_*
    - |shape|
-   - realtime: the boat, ``<ref id="ship" name="occluder"/>`` (declared before the sea).
-
- * - occluder_geometry
-   - |shape|
-   - realtime: the occluder's ``shapegroup`` when the occluder is an ``instance``.
+   - realtime: the boat, ``<ref id="ship" name="occluder"/>`` (declared before the sea); any
+     number of shapes under names beginning with ``occluder`` (its ``shapegroup`` when it
+     is an ``instance``, e.g. ``occluder_geometry``; sails, rigging).
 
  * - environment
    - |emitter|
@@ -173,22 +171,25 @@ class OceanWater(mi.BSDF):
         self.g = float(p["glossy_weight"])
         self.shininess = float(p["shininess"])
         self.realtime = p["reflection"] == "realtime"
-        self.occluder = p.get("occluder")
-        self.occluder_geometry = p.get("occluder_geometry")
+        # the boat: every object parameter named occluder* (its instance, the instance's
+        # shapegroup, sails, rigging ...) and the sky
+        self.occluders = [v for k, v in sorted(p.items()) if k.startswith("occluder")
+                          and isinstance(v, mi.Object)]
         self.environment = p.get("environment")
-        for key, kind in (("occluder", mi.Shape), ("occluder_geometry", mi.Shape),
-                          ("environment", mi.Emitter)):
-            v = p.get(key)
-            if v is not None and not isinstance(v, kind):
-                raise ParamError("ocean_water", key, f"must be a {kind.__name__.lower()} "
-                                 f"(got {type(v).__name__})")
+        for k, v in p.items():
+            if k.startswith("occluder") and isinstance(v, mi.Object) and \
+                    not isinstance(v, mi.Shape):
+                raise ParamError("ocean_water", k, f"must be a shape (got {type(v).__name__})")
+        if self.environment is not None and not isinstance(self.environment, mi.Emitter):
+            raise ParamError("ocean_water", "environment", "must be an emitter (got "
+                             f"{type(self.environment).__name__})")
         unknown = [k for k, v in p.items() if isinstance(v, mi.Object) and not isinstance(
-            v, mi.Texture) and k not in ("occluder", "occluder_geometry", "environment")]
+            v, mi.Texture) and not k.startswith("occluder") and k != "environment"]
         if unknown:
             raise ParamError("ocean_water", unknown[0], "is unknown (objects accepted: "
-                             "occluder, occluder_geometry, environment)")
-        if self.occluder is not None and self.occluder.class_name() == "Instance" and \
-                self.occluder_geometry is None and self.realtime:
+                             "occluder* (shapes), environment)")
+        kinds = [o.class_name() for o in self.occluders]
+        if self.realtime and "Instance" in kinds and not any(k.startswith("ShapeGroup") for k in kinds):
             raise ParamError("ocean_water", "occluder", "is an instance: also give its shapegroup, "
                              "<ref id=\"...\" name=\"occluder_geometry\"/>")
         if self.realtime and self.environment is None:
@@ -402,7 +403,7 @@ class OceanWater(mi.BSDF):
     def _state_of(self, shape) -> bytes:
         """What the maps depend on: camera, occluder, environment (values)."""
         cam = camera_state(shape._sensor) if shape._sensor is not None else b""
-        return b"#".join([cam, _state(self.occluder), _state(self.environment)])
+        return b"#".join([cam, *[_state(o) for o in self.occluders], _state(self.environment)])
 
     def refresh_maps(self, shape, force: bool = False):
         """(Re)build the sun, the 2-D copy and the depth map when what they depend on
@@ -435,9 +436,9 @@ class OceanWater(mi.BSDF):
         sun = Rf.sun_of_environment(self.environment)
         maps = {"sun": sun, "billboard": None, "shadow": None}
 
-        if self.occluder is not None and self.p["occlusion"]:
+        if self.occluders and self.p["occlusion"]:
             if self._occluder_scenes is None:
-                self._occluder_scenes = Rf.OccluderScenes(self.occluder, self.occluder_geometry)
+                self._occluder_scenes = Rf.OccluderScenes(self.occluders)
             scenes = self._occluder_scenes
             scenes.refresh(self.environment, _state(self.environment))
             bb = Rf.Billboard(self.p["billboard_resolution"], self.p["billboard_spp"])

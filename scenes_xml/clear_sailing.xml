@@ -192,6 +192,7 @@
             <integer name="shadow_resolution" value="$shadow_resolution"/>
             <ref id="ship" name="occluder"/>
             <ref id="ship_geometry" name="occluder_geometry"/>
+            <ref id="ship_sails" name="occluder_sails"/>
             <ref id="sky" name="environment"/>
         </bsdf>
     </shape>

@@ -175,16 +175,16 @@ def sky_without_sun_dr(env, sun: Sun | None, direction):
 # ---------------------------------------------------------------------------------------
 # the occluder
 # ---------------------------------------------------------------------------------------
-def occluder_scene(shape, geometry=None, environment=None):
-    """A scene holding only ``shape`` (rebuilt whenever the maps are: the acceleration
-    structure then sees the shape's current transform), lit by ``environment`` if given.
-    An ``instance`` needs its ``shapegroup`` (``geometry``) in the scene too."""
+def occluder_scene(shapes, environment=None):
+    """A scene holding only the boat's ``shapes`` (a shape or a list: meshes, curves,
+    instances together with their ``shapegroup``), lit by ``environment`` if given."""
     import mitsuba as mi
+    shapes = shapes if isinstance(shapes, (list, tuple)) else [shapes]
     # keyed by the objects' own ids: load_dict renames the objects it is given, and the
     # boat must stay e.g. 'ship' in the main scene's parameters
-    d = {"type": "scene", (shape.id() or "occluder"): shape}
-    if geometry is not None:
-        d[geometry.id() or "occluder_geometry"] = geometry
+    d = {"type": "scene"}
+    for k, sh in enumerate(shapes):
+        d[sh.id() or f"occluder_{k}"] = sh
     if environment is not None:
         d["_environment_copy"] = environment
     return mi.load_dict(d)
@@ -194,12 +194,13 @@ class OccluderScenes:
     """The boat's two small scenes, kept across rebuilds: alone (the depth map) and lit by
     a copy of the environment (the 2-D copy).  A new scene would bake a new acceleration
     structure into the kernels and recompile them at every frame; :meth:`refresh`
-    rebuilds the acceleration structures in place instead (the shape's current
-    transform), and replaces the lit scene only when the environment changed."""
+    rebuilds the acceleration structures in place instead (the shapes' current
+    transforms and vertices), and replaces the lit scene only when the environment
+    changed."""
 
-    def __init__(self, shape, geometry=None):
-        self.shape, self.geometry = shape, geometry
-        self.alone = occluder_scene(shape, geometry)
+    def __init__(self, shapes):
+        self.shapes = list(shapes)
+        self.alone = occluder_scene(self.shapes)
         self.lit = None
         self._env_ids = None
 
@@ -207,17 +208,18 @@ class OccluderScenes:
         import mitsuba as mi
         if self.lit is None or env_ids != self._env_ids:
             self.env_copy = environment_copy(environment)
-            self.lit = occluder_scene(self.shape, self.geometry, self.env_copy)
+            self.lit = occluder_scene(self.shapes, self.env_copy)
             self._env_ids = env_ids
             fresh = [self.alone]
         else:
             fresh = [self.alone, self.lit]
-        prefix = (self.shape.id() or "occluder") + "."
+        prefixes = tuple((sh.id() or f"occluder_{k}") + "." for k, sh in enumerate(self.shapes))
         for sc in fresh:                    # rebuild the acceleration structure in place
             params = mi.traverse(sc)
-            keys = [k for k in params.keys() if k.startswith(prefix)]
-            for k in keys:
-                params.set_dirty(k)
+            for k in params.keys():
+                if k.startswith(prefixes) and k.endswith(("to_world", "vertex_positions",
+                                                          "control_points")):
+                    params.set_dirty(k)
             params.update()
         # the environment's bounding sphere (a literal in the kernels) must not follow
         # the boat: give it a fixed one
