@@ -503,3 +503,36 @@ def test_rough_reflection_albedo_against_quadrature():
     Fm = f0 + (1 - f0) * (1 - np.clip(wo @ wi * 0 + np.sum(wi * m, -1), 0, 1)) ** 5
     albedo = np.sum(Fm * D * G / (4 * cos_o) * dw)
     assert float(wr.mean()) == pytest.approx(float(albedo), abs=float(4 * wr.std() / math.sqrt(n) + 2e-3))
+
+
+def test_horizon_has_no_spikes_gaps_or_aliased_blotches():
+    """The issue 7 sea (45 hand-made waves, 5 to 24 m long) seen to the horizon: the sea's
+    top edge is the horizon row in every column and no pixel below it misses the sea;
+    with the anti-aliasing the shading normals just below the horizon change smoothly,
+    where point-sampled waves tilt them at random from pixel to pixel (the 'row of
+    spikes')."""
+    from mi_gems.validation.case_ocean_sea import horizon_band_normals, horizon_profile
+    T = mi.ScalarTransform4f
+
+    def scene(aa):
+        return mi.load_dict({
+            "type": "scene", "integrator": {"type": "path", "max_depth": 3},
+            "camera": {"type": "perspective", "id": "camera", "fov": 60.0, "far_clip": 1e5,
+                       "to_world": T().look_at([0, -20, 5], [0, 40, 0], [0, 0, 1]),
+                       "film": {"type": "hdrfilm", "width": 192, "height": 108}},
+            "ocean": {"type": "gerstner", "id": "ocean", "tessellation": "projected",
+                      "waves_file": str(SCENES_DIR / "data" / "clear_sailing_waves.csv"),
+                      "resolution": 150, "max_distance": 20000.0, "bound_sigmas": 4.0,
+                      "time": 12.5, "antialias": aa, "sensor": {"type": "ref", "id": "camera"}}})
+    band = {}
+    for aa in (True, False):
+        sc = scene(aa)
+        prof = horizon_profile(sc)
+        assert prof["columns_with_spikes"] == 0 and prof["columns_with_gaps"] == 0
+        assert prof["holes_below_horizon_px"] == 0
+        band[aa] = horizon_band_normals(sc)
+    # resolved (lateral) waves still tilt the normals there, smoothly; aliased ones jump
+    # from pixel to pixel (measured: 1.6 against 5.0 degrees)
+    on, off = band[True], band[False]
+    assert on["pixel_to_pixel_tilt_change_deg"] < 0.5 * off["pixel_to_pixel_tilt_change_deg"], band
+    assert on["mean_tilt_deg"] < 0.6 * off["mean_tilt_deg"], band

@@ -79,6 +79,8 @@ def test_two_d_copy_is_the_mirror_of_a_flat_sea():
 
 
 def test_moving_ship_recompiles_nothing_and_the_maps_follow():
+    import gc
+    gc.collect()        # scenes of earlier tests still alive would be recorded in the calls
     scene = _scene("realtime", wind=6.0)
     params = mi.traverse(scene)
     bsdf = [s for s in scene.shapes() if s.id() == "ocean"][0].bsdf()

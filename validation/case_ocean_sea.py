@@ -250,6 +250,30 @@ def horizon_profile(scene) -> dict:
             "holes_below_horizon_px": int(np.sum(below & ~hit & ~other))}
 
 
+def horizon_band_normals(scene, rows: int = 8) -> dict:
+    """Shading aliasing along the horizon, deterministic: the shading normals of the
+    pixel-centre hits in the ``rows`` rows just below the horizon row.  Waves shorter
+    than the far grid rows, point-sampled, tilt them at random (the dark and bright
+    blotches of the 'row of spikes'); a surface that carries only what its grid can
+    carry keeps them near the vertical.  Returns the mean tilt (degrees) and the
+    standard deviation across image columns of the per-column mean tilt."""
+    import drjit as dr
+    from mi_gems.validation.case_ocean import pixel_center_hits
+    ray, si, w, h = pixel_center_hits(scene)
+    n = si.sh_frame.n
+    dr.eval(n)
+    nz = np.clip(np.array(n.z).reshape(h, w), -1.0, 1.0)
+    tilt = np.degrees(np.arccos(nz))
+    valid = np.array(si.is_valid()).reshape(h, w)
+    below = np.array(ray.d.z).reshape(h, w) < 0
+    r_h = int(np.median(np.argmax(below, axis=0)))
+    band = np.where(valid[r_h:r_h + rows], tilt[r_h:r_h + rows], np.nan)
+    col = np.nanmean(band, axis=0)
+    return {"band_rows": rows, "mean_tilt_deg": float(np.nanmean(band)),
+            "column_tilt_std_deg": float(np.nanstd(col)),
+            "pixel_to_pixel_tilt_change_deg": float(np.nanmean(np.abs(np.diff(band, axis=1))))}
+
+
 def grid_use(scene) -> dict:
     """Share of the projected grid's vertices that land in view, and grid rows in view,
     with Johanson's uniform rows and with the slab rows thinned (mi_gems.ocean.grid)."""
@@ -286,7 +310,7 @@ def _frame_extra(size):
         for aa in ("true", "false"):
             sc = load_scene("clear_sailing.xml", size=sz, spp=1, antialias=aa, foam="false",
                             fog="false")
-            out[f"horizon_antialias_{aa}"] = horizon_profile(sc)
+            out[f"horizon_antialias_{aa}"] = {**horizon_profile(sc), **horizon_band_normals(sc)}
             if aa == "true":
                 out["projected_grid"] = grid_use(sc)
         # the same for the issue 7 sea (45 hand-made waves), which showed the spikes
@@ -305,7 +329,8 @@ def _frame_extra(size):
         for aa in ("true", "false"):
             sc = mi.load_file(str(path), width=sz[0], height=sz[1], spp=1, foam="false",
                               antialias=aa, fog="false")
-            out[f"issue7_waves_horizon_antialias_{aa}"] = horizon_profile(sc)
+            out[f"issue7_waves_horizon_antialias_{aa}"] = {**horizon_profile(sc),
+                                                           **horizon_band_normals(sc)}
         return out
     return extra
 

@@ -44,10 +44,16 @@ def source_digest(*parts) -> str:
     """Cache key of a calibration or computed figure: the whole mi_gems source
     (:func:`mi_gems.refcache.source_key`), the two Clear Sailing scenes' bytes and
     ``parts``."""
+    import re
     from mi_gems.paths import SCENES_DIR
     from mi_gems.refcache import source_key
-    scenes = [hashlib.sha256((SCENES_DIR / n).read_bytes()).hexdigest()
-              for n in ("clear_sailing.xml", "clear_sailing_reference.xml")]
+    scenes = []
+    for n in ("clear_sailing.xml", "clear_sailing_reference.xml"):
+        text = (SCENES_DIR / n).read_text()
+        # the calibrated defaults are written into the scene from these calibrations:
+        # leave them out of the key, or pasting them would invalidate what produced them
+        text = re.sub(r'<default name="(upwelling|exponent)" value="[^"]*"/>', "", text)
+        scenes.append(hashlib.sha256(text.encode()).hexdigest())
     return source_key("ocean", *scenes, *map(str, parts))[:16]
 
 
