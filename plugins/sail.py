@@ -50,6 +50,8 @@ SPEC = SC.sail_spec()
 
 
 class Sail(mi.BSDF):
+    is_sail = True
+
     def __init__(self, props: mi.Properties):
         super().__init__(props)
         p = parse_props("sail", props, SPEC)

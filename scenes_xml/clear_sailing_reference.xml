@@ -69,26 +69,30 @@
          so the block comes before the sea. -->
     <!-- the ship (mi_gems.ship; `mi-gems ship build` writes its files): a lofted hull with
          keel, deck, bulwarks and gun ports (closed: the boat simulation clips it against the
-         waves), masts, yards and bowsprit, painted through vertex colours.  Local frame:
+         waves), masts, yards and bowsprit, painted through vertex colours under a varnish
+         (principled, roughness 0.45).  Local frame:
          keel bottom at midship at the origin, x starboard, y forward (bow), z up; the
          design waterline is z = 2.6, so z = -2.6 floats it on the mean sea level. -->
     <shape type="shapegroup" id="ship_geometry">
         <shape type="ply" id="ship_hull">
             <string name="filename" value="data/ship_hull.ply"/>
-            <bsdf type="diffuse">
-                <texture type="mesh_attribute" name="reflectance"><string name="name" value="vertex_color"/></texture>
+            <bsdf type="principled">
+                <float name="roughness" value="0.45"/>
+                <texture type="mesh_attribute" name="base_color"><string name="name" value="vertex_color"/></texture>
             </bsdf>
         </shape>
         <shape type="ply" id="ship_spars">
             <string name="filename" value="data/ship_spars.ply"/>
-            <bsdf type="diffuse">
-                <texture type="mesh_attribute" name="reflectance"><string name="name" value="vertex_color"/></texture>
+            <bsdf type="principled">
+                <float name="roughness" value="0.45"/>
+                <texture type="mesh_attribute" name="base_color"><string name="name" value="vertex_color"/></texture>
             </bsdf>
         </shape>
         <shape type="ply" id="ship_fittings">
             <string name="filename" value="data/ship_fittings.ply"/>
-            <bsdf type="diffuse">
-                <texture type="mesh_attribute" name="reflectance"><string name="name" value="vertex_color"/></texture>
+            <bsdf type="principled">
+                <float name="roughness" value="0.45"/>
+                <texture type="mesh_attribute" name="base_color"><string name="name" value="vertex_color"/></texture>
             </bsdf>
         </shape>
     </shape>

@@ -204,7 +204,7 @@ def test_rigging_of_the_ship():
     assert c["standing"] >= 60 and c["ratlines"] >= 100 and c["running"] >= 20
     assert set(c) == set(RADII)
     kinds = {r.kind for rs in rg.ropes.values() for r in rs}
-    assert {"shroud", "stay", "backstay", "ratline", "lift", "brace"} <= kinds
+    assert {"shroud", "stay", "backstay", "ratline", "halyard", "lift", "brace"} <= kinds
     # shrouds end at the ship's sides, stays on the centreline; symmetric rigging
     for r in rg.ropes["standing"]:
         if r.kind == "stay":

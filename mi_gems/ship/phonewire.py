@@ -283,8 +283,8 @@ class PhoneWires:
                 P = np.array(e["true"], np.float64).reshape(-1, 4)
                 w = (P[:, :3] - o) @ f
                 out = clamp_linear_strands(P, *e["strands"], w, h, o)
-                self.params[f"{sid}.control_points"] = mi.Float(
-                    np.ascontiguousarray(out, np.float32).ravel())
+                from ..jitutil import to_jit
+                self.params[f"{sid}.control_points"] = to_jit(out, mi.Float)
                 bsdf.set_view(h, o, f)
                 continue
             cp = e["true"]
@@ -341,7 +341,8 @@ def _strand_ends(seg: np.ndarray, bspline: bool = True):
     moved = np.concatenate([s0, s0 + 1, s0 + 2, s1 + 1, s1 + 2, s1 + 3])
     frm = np.concatenate([s0, s0, s0, s1 + 3, s1 + 3, s1 + 3])
     to = np.concatenate([s0 + 2, s0 + 2, s0 + 2, s1 + 1, s1 + 1, s1 + 1])
-    u = lambda a: mi.UInt32(a.astype(np.uint32))      # noqa: E731
+    from ..jitutil import to_jit
+    u = lambda a: to_jit(a, mi.UInt32)      # noqa: E731
     return u(moved), u(frm), u(to)
 
 

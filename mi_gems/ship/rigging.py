@@ -1,4 +1,4 @@
-"""The ship's rigging as strands: shrouds, stays, backstays, ratlines, lifts and braces.
+"""The ship's rigging as strands: shrouds, stays, backstays, ratlines, halyards, lifts, braces.
 
 Every rope runs between two attachment points of :mod:`mi_gems.ship.rig` and hangs as a
 catenary: a uniform inextensible cable of length L = (1 + slack) |B - A| between A and
@@ -12,7 +12,7 @@ or taut rope is the straight segment.
 
 Three classes, one curve file each (``phonewire`` needs one true radius per shape):
 ``standing`` (shrouds, stays, backstays), ``ratlines`` (the rungs across the lower
-shrouds) and ``running`` (lifts and braces, which sag more and sway: :class:`RopeSim`
+shrouds) and ``running`` (halyards, lifts and braces, which sag more and sway: :class:`RopeSim`
 runs them on the shared particle solver, :mod:`mi_gems.sim.particles`, both ends pinned
 to the ship).
 """
@@ -142,12 +142,16 @@ def _ropes(rig: Rig) -> dict:
             pts = ends + s[:, None] * (top - ends)        # where the shrouds cross height z
             for p0, p1 in zip(pts[:-1], pts[1:]):
                 both("ratline", p0, p1, 0.0, "ratlines")
-    # running rigging: lifts (yard arm up to the mast above) and braces (aft)
+    # running rigging: halyards (yard up to the mast above), lifts (yard arm up to the
+    # mast above) and braces (aft)
     for i, m in enumerate(masts):
         ys = rig.square_yards(i)
         for y in ys:
             arm = y.ends[0]
             frac = (y.centre[2] - m.deck_z) / m.height
+            out["running"].append(Rope("halyard", y.centre + np.array([0.0, 0.15, 0.1]),
+                                       m.point(min(frac + 0.06, 0.99)) + np.array([0.0, 0.3, 0.0]),
+                                       0.01))
             both("lift", arm, m.point(min(frac + 0.09, 0.99)), 0.01, "running")
             if i + 1 < len(masts):
                 tgt = masts[i + 1].point(min(frac * 0.8, 0.9))

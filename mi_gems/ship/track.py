@@ -20,6 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import UserError
+from ..jitutil import to_jit
 from ..sim.particles import SolverParams, rigid_inverse, transform_points
 from ..sim.sequence import register_track
 
@@ -113,7 +114,7 @@ class ShipRigTrack:
             if e["sim"] is not None:
                 cp[e["idx"], :3] = e["sim"].local().reshape(-1, 3)
             cp[:, :3] = transform_points(M, cp[:, :3])
-            flat = mi.Float(np.ascontiguousarray(cp, np.float32).ravel())
+            flat = to_jit(cp, mi.Float)
             if rid in self.wires.shapes:
                 self.wires.set_true_points(rid, flat)
             else:
@@ -123,12 +124,12 @@ class ShipRigTrack:
             # this frame (so pins and hull never drift apart by a frame)
             local = transform_points(rigid_inverse(self.cloth.system.T), self.cloth.positions())
             P = transform_points(M, local)
-            params[f"{self.sails}.vertex_positions"] = mi.Float(np.ascontiguousarray(P, np.float32).ravel())
+            params[f"{self.sails}.vertex_positions"] = to_jit(P, mi.Float)
             nk = f"{self.sails}.vertex_normals"
             if nk in params.keys() and len(params[nk]):
                 from ..sim.cloth import vertex_normals
                 N = vertex_normals(P, self.cloth.faces)
-                params[nk] = mi.Float(np.ascontiguousarray(N, np.float32).ravel())
+                params[nk] = to_jit(N, mi.Float)
         self.wires.update(0, apply=False)
 
 
