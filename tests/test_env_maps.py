@@ -183,3 +183,25 @@ def test_black_and_single_texel_environments():
         assert np.allclose(lv, c, rtol=1e-3)
     assert np.allclose(m.irradiance, math.pi * c, rtol=2e-3)
     assert np.allclose(sh.irradiance(m.sh_matrix, _dirs(50)), math.pi * c, rtol=2e-3)
+
+
+# ------------------------------------------------------------------ command line
+def test_envmap_command_dumps_every_map(tmp_path, cache_tmp):
+    from conftest import run_cli
+    from mi_gems import io as mio
+    src = tmp_path / "env.exr"
+    img = np.random.default_rng(4).random((8, 16, 3)).astype(np.float32)
+    img[0, 0, 0] = np.nan
+    mio.write_exr(src, img, half=True)
+    out = tmp_path / "maps"
+    r = run_cli("envmap", str(src), "--out", str(out), "--levels", "3", "--resolution", "16",
+                "--samples", "16", "--no-png")
+    assert r.returncode == 0, r.stderr
+    assert "built in" in r.stdout and "sanitised 1 NaN" in r.stdout
+    names = sorted(p.name for p in out.iterdir())
+    assert names == ["irradiance.exr", "lut.exr", "manifest.json", "sh9_irradiance.exr",
+                     "specular_00.exr", "specular_01.exr", "specular_02.exr"]
+    assert mio.read_exr_channels(out / "specular_01.exr")["R"].dtype == np.float16
+    bad = run_cli("envmap", str(src), "--out", str(out), "--levels", "1")
+    assert bad.returncode == 1 and bad.stderr.count("\n") == 1
+    assert "parameter 'levels' = 1 is out of range [2, 16]" in bad.stderr

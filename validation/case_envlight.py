@@ -4,13 +4,13 @@ The case ``envlight`` (``mi-gems validate --case envlight``):
 
 * curves: a rough gold sphere (GGX α = 0.2) under the fp16 sky of ``timbury_env.xml``; the
   reference is Mitsuba's ``path`` with the same ``envmap`` and material, converged; the
-  families are ``envlight`` (SH9 and map irradiance, 1-16 spp: the samples only
-  anti-alias) and ``path`` at 1-256 spp: relMSE against time, one curve per method;
+  families are ``envlight`` (1-16 spp: the samples only anti-alias) and ``path`` at
+  1-1024 spp: relMSE against time, one curve per method;
 * ``extra`` (the table under the plot):
   - ``spheres``: one sphere per material (textured ``diffuse``, ``roughconductor``,
-    ``roughplastic``, ``principled``) and GGX α from 0.05 to 1: relMSE at view angles below
-    60° and, apart, 60-85° (grazing, where split-sum is known to fail), with the reference's
-    own noise; target relMSE ≤ 0.01 below 60°;
+    ``roughplastic``, ``principled``) and GGX α from 0.05 to 1: relMSE* (noise-corrected)
+    at view angles below 60° and, apart, 60-85° (grazing, where split-sum is known to fail);
+    target relMSE ≤ 0.01 below 60°; the gold spheres also with Timbury's Phong lobes;
   - ``speed``: the time path tracing needs to reach envlight's relMSE (its measured
     relMSE-against-time curve, same process, warm kernels) over envlight's time; target ≥ 20;
   - ``irradiance``: SH9 and the cosine-convolved map against the exact cosine convolution of
@@ -24,7 +24,7 @@ The case ``envlight`` (``mi-gems validate --case envlight``):
   - ``glasses``: a meniscus lens (η = 1.5, two interfaces, ``dielectric``) against path, for
     lens thickness and view angle, for the view ray refracted once (Timbury) and passed
     through a thin shell;
-  - ``build``: the time to prefilter the maps.
+  - ``build``: the time to prefilter the maps (quick: at resolution 128).
 """
 from __future__ import annotations
 
@@ -66,11 +66,9 @@ def _noise(job) -> tuple[np.ndarray, np.ndarray]:
 # ----------------------------------------------------------------------------- curves
 def _curve_points(size, env_spp, path_spp):
     pts = []
-    for diffuse in ("sh9", "map"):
-        for spp in env_spp:
-            pts.append(Point(family=f"envlight_{diffuse}", label=f"spp={spp}", x={"spp": spp},
-                             job=_render(ec.sphere_scene(CURVE_BSDF, {"type": "envlight", "diffuse": diffuse},
-                                                         size, spp), spp, size)))
+    for spp in env_spp:      # (a conductor has no diffuse lobe: sh9 and map are the same)
+        pts.append(Point(family="envlight", label=f"spp={spp}", x={"spp": spp},
+                         job=_render(ec.sphere_scene(CURVE_BSDF, ENVLIGHT, size, spp), spp, size)))
     for spp in path_spp:
         pts.append(Point(family="path", label=f"spp={spp}", x={"spp": spp},
                          job=_render(ec.sphere_scene(CURVE_BSDF, PATH, size, spp), spp, size)))
@@ -95,12 +93,18 @@ def _spheres(quick: bool) -> dict:
         img = np.array(mi.render(mi.load_dict(ec.sphere_scene(bsdf, ENVLIGHT, size, 16)[0]()), seed=3))
         row = {"material": name, "alpha": a}
         for k in ("below_60", "grazing_60_85"):
-            row[f"relmse_{k}"] = ec.masked_relmse(img, ref, masks[k])
-            row[f"reference_noise_{k}"] = 0.5 * ec.masked_relmse(ref2, ref, masks[k])
+            v, se = ec.masked_relmse_se(img, ref, masks[k], ref2)
+            row[f"relmse_{k}"] = v
+            row[f"se_{k}"] = se
+        if name == "roughconductor":          # Timbury's Phong lobes instead of GGX
+            ph = np.array(mi.render(mi.load_dict(ec.sphere_scene(
+                bsdf, {"type": "envlight", "lobe": "phong"}, size, 16)[0]()), seed=3))
+            row["relmse_below_60_phong_lobes"] = ec.masked_relmse(ph, ref, masks["below_60"], ref2)
         rows.append(row)
     worst = max(rows, key=lambda r: r["relmse_below_60"])
-    return {"size": size, "reference_spp": ref_spp, "envlight_spp": 16, "rows": rows,
-            "worst_below_60": worst, "target_below_60": 0.01,
+    return {"size": size, "reference_spp": ref_spp, "envlight_spp": 16,
+            "figure": "relMSE* (noise-corrected, two reference seeds) and its standard error",
+            "rows": rows, "worst_below_60": worst, "target_below_60": 0.01,
             "met": bool(worst["relmse_below_60"] <= 0.01)}
 
 
@@ -116,16 +120,14 @@ def _speed(quick: bool) -> dict:
         make_p, _ = ec.sphere_scene(bsdf, PATH, size, 1)
         make_e, _ = ec.sphere_scene(bsdf, ENVLIGHT, size, 1)
         path_spp = (1, 4, 16, 64) if quick else (1, 2, 4, 8, 16, 32, 64, 128, 256)
-        r = ec.speed_ratio(make_p, make_e, ref, path_spp=path_spp, env_spp=(1, 4),
-                           ref_noise=0.5 * metrics.relmse(ref2, ref))
+        r = ec.speed_ratio(make_p, make_e, ref, ref2, path_spp=path_spp, env_spp=(1, 4))
         r["met"] = bool(r["speed_ratio"] >= 20.0)
         out[name] = r
     out["size"] = size
     out["reference_spp"] = ref_spp
     out["target"] = 20.0
-    out["note"] = ("relMSE with the reference's own noise (half the relMSE between two seeds) "
-                   "subtracted; times measured in one process, warm kernels, on a shared "
-                   "2-core machine (under load)")
+    out["note"] = ("relMSE* (noise-corrected, two reference seeds); times measured in one "
+                   "process, warm kernels, on a shared 2-core machine (under load)")
     return out
 
 
@@ -221,13 +223,12 @@ def _fp16(quick: bool) -> dict:
     import mitsuba as mi
     size = (48, 48) if quick else (96, 96)
     ref_spp = 1024 if quick else 4096
-    ref = _ref(_render(ec.sphere_scene(CURVE_BSDF, PATH, size, ref_spp), ref_spp, size))
+    ref, ref2 = _noise(_render(ec.sphere_scene(CURVE_BSDF, PATH, size, ref_spp), ref_spp, size))
     imgs = {}
     for st in ("half", "float"):
         make, _ = ec.sphere_scene(CURVE_BSDF, {"type": "envlight", "storage": st}, size, 16)
         imgs[st] = np.array(mi.render(mi.load_dict(make()), seed=5))
-    from mi_gems import metrics
-    e_half, e_float = metrics.relmse(imgs["half"], ref), metrics.relmse(imgs["float"], ref)
+    e_half, e_float = (ec.masked_relmse(imgs[k], ref, None, ref2) for k in ("half", "float"))
     between = metrics.relmse(imgs["half"], imgs["float"])
     return {"relmse_half": e_half, "relmse_float": e_float, "added_by_fp16": e_half - e_float,
             "relmse_half_vs_float": between, "target": 0.001,
@@ -244,13 +245,14 @@ def _occlusion(quick: bool) -> dict:
         job = _render(ec.torus_scene(bsdf, PATH, size, ref_spp), ref_spp, size)
         ref, ref2 = _noise(job)
         mask = ec.coverage_mask(ec.torus_scene(bsdf, PATH, size, 1)[0], size)
-        row = {"reference_noise": 0.5 * ec.masked_relmse(ref2, ref, mask)}
+        row = {}
         for label, integ, spp in (("none", ENVLIGHT, 16),
                                   ("ao_4", {"type": "envlight", "occlusion": "ao", "ao_samples": 4}, 16),
                                   ("ao_16", {"type": "envlight", "occlusion": "ao", "ao_samples": 16}, 16)):
             img = np.array(mi.render(mi.load_dict(ec.torus_scene(bsdf, integ, size, spp)[0]()), seed=9))
-            row[f"relmse_{label}"] = ec.masked_relmse(img, ref, mask)
+            row[f"relmse_{label}"], row[f"se_{label}"] = ec.masked_relmse_se(img, ref, mask, ref2)
         out[name] = row
+    out["figure"] = "relMSE* over the torus (noise-corrected, two reference seeds), standard error"
     return out
 
 
@@ -267,22 +269,24 @@ def _glasses(quick: bool) -> dict:
                           ref_spp, size)
             ref, ref2 = _noise(job)
             mask = ec.coverage_mask(ec.lens_scene(t, ang, PATH, size, 1)[0], size)
-            row = {"thickness": t, "view_angle": ang,
-                   "reference_noise": 0.5 * ec.masked_relmse(ref2, ref, mask)}
+            row = {"thickness": t, "view_angle": ang}
             for g in ("refract", "thin"):
                 img = np.array(mi.render(mi.load_dict(ec.lens_scene(t, ang, {"type": "envlight", "glass": g},
                                                                      size, 16)[0]()), seed=2))
-                row[f"relmse_{g}"] = ec.masked_relmse(img, ref, mask)
+                row[f"relmse_{g}"], row[f"se_{g}"] = ec.masked_relmse_se(img, ref, mask, ref2)
             rows.append(row)
     return {"lens": "radius 1, radii of curvature 4 (both surfaces), eta 1.5; thickness "
-                    "relative to the lens radius", "rows": rows}
+                    "relative to the lens radius",
+            "figure": "relMSE* over the lens (noise-corrected, two reference seeds), standard error",
+            "rows": rows}
 
 
 def _build(quick: bool) -> dict:
     from mi_gems.env import lut, maps as emaps, source
     env = source.from_exr(ec.SKY, report=False)
     lut._lut_cached.cache_clear()            # the split-sum table too, not just the maps
-    m = emaps.build_maps(env, cache=False, memory=False)
+    res = 128 if quick else 256
+    m = emaps.build_maps(env, resolution=res, cache=False, memory=False)
     info = {k: v for k, v in m.info.items() if k.endswith("_s")}
     return {"environment": env.describe(), "levels": m.levels, "resolution": m.resolution,
             "samples": m.samples, **info}

@@ -10,7 +10,8 @@ shapes the dict, the sky file's digest included, so cached references follow any
 * :func:`torus_scene` — a torus, which occludes itself (the error of ignoring visibility);
 * :func:`lens_scene` — one meniscus lens (``dielectric``, η = 1.5, two interfaces) turned by
   the view angle, in front of the sky;
-* :func:`masked_relmse`, :func:`time_at_error`, :func:`speed_ratio`.
+* :func:`masked_relmse` (noise-corrected with two references), :func:`time_at_error`,
+  :func:`speed_ratio`.
 """
 from __future__ import annotations
 
@@ -164,11 +165,30 @@ def coverage_mask(make, size) -> np.ndarray:
     return np.array(scene.ray_intersect(ray).is_valid()).reshape(h, w)
 
 
-def masked_relmse(img, ref, mask) -> float:
+def masked_relmse(img, ref, mask=None, ref2=None) -> float:
+    """relMSE over the pixels of ``mask`` (all when None); with a second, independent
+    reference ``ref2``, the harness's noise-corrected relMSE* (the error against the
+    noise-free truth, :func:`mi_gems.metrics.relmse_corrected`)."""
+    return masked_relmse_se(img, ref, mask, ref2)[0]
+
+
+def masked_relmse_se(img, ref, mask=None, ref2=None) -> tuple[float, float]:
+    """(relMSE or relMSE*, its standard error (0 without ``ref2``)) over ``mask``."""
     from mi_gems import metrics
+    img, ref = np.asarray(img, np.float64)[..., :3], np.asarray(ref, np.float64)[..., :3]
+    if mask is None:
+        mask = np.ones(img.shape[:2], bool)
     if not np.any(mask):
-        return float("nan")
-    return metrics.relmse(np.asarray(img)[mask][None], np.asarray(ref)[mask][None])
+        return float("nan"), float("nan")
+    if ref2 is None:
+        return metrics.relmse(img[mask][None], ref[mask][None]), 0.0
+    keep = mask[..., None]
+    ref2 = np.asarray(ref2, np.float64)[..., :3]
+    # zero outside the mask keeps the pixel neighbourhoods the standard error needs;
+    # the zeros add nothing to the sums, so rescale the mean to the masked pixels
+    v, se = metrics.relmse_corrected(img * keep, ref * keep, ref2 * keep)
+    scale = mask.size / float(mask.sum())
+    return v * scale, se * scale
 
 
 def render_timed(make, spp: int, seed: int = 0, repeats: int = 3):
@@ -204,27 +224,25 @@ def time_at_error(curve, err: float) -> tuple[float, str]:
     return math.exp(float(np.interp(le, es[order], ts[order]))), "interpolated"
 
 
-def speed_ratio(make_path, make_env, ref, path_spp=(1, 2, 4, 8, 16, 32, 64), env_spp=(1, 4),
-                mask=None, ref_noise: float = 0.0) -> dict:
-    """Path tracing's relMSE-against-time curve and the time it needs for envlight's relMSE
-    (at each of ``env_spp``), measured in one process (warm kernels); the ratio is envlight's
-    speed-up.  ``ref_noise`` (the reference's own relMSE) is subtracted from every error."""
-    from mi_gems import metrics
-
+def speed_ratio(make_path, make_env, ref, ref2, path_spp=(1, 2, 4, 8, 16, 32, 64),
+                env_spp=(1, 4), mask=None) -> dict:
+    """Path tracing's relMSE*-against-time curve and the time it needs for envlight's
+    relMSE* (at each of ``env_spp``), measured in one process (warm kernels); the ratio is
+    envlight's speed-up.  relMSE* is the error against the noise-free truth (two
+    independent references ``ref`` and ``ref2``)."""
     def err(a):
-        e = masked_relmse(a, ref, mask) if mask is not None else metrics.relmse(a, ref)
-        return max(e - ref_noise, 1e-12)
+        return max(masked_relmse(a, ref, mask, ref2), 1e-12)
     curve = []
     for spp in path_spp:
         img, t = render_timed(make_path, spp, seed=100)
         curve.append((t, err(img)))
-    out = {"path_curve": [{"spp": s, "time_s": t, "relmse": e} for s, (t, e) in zip(path_spp, curve)],
-           "reference_noise_relmse": ref_noise, "envlight": []}
+    out = {"path_curve": [{"spp": s, "time_s": t, "relmse_corrected": e}
+                          for s, (t, e) in zip(path_spp, curve)], "envlight": []}
     for spp in env_spp:
         img, t_env = render_timed(make_env, spp, seed=100)
         e_env = err(img)
         t_eq, how = time_at_error(curve, e_env)
-        out["envlight"].append({"spp": spp, "time_s": t_env, "relmse": e_env,
+        out["envlight"].append({"spp": spp, "time_s": t_env, "relmse_corrected": e_env,
                                 "path_time_at_equal_relmse_s": t_eq, "how": how,
                                 "speed_ratio": t_eq / t_env})
     best = max(out["envlight"], key=lambda r: r["speed_ratio"])
