@@ -49,9 +49,9 @@
     <default name="camera_origin" value="0.4, -0.75, 0.85"/>
     <default name="light_origin" value="1.2, -0.45, 0.6"/>
     <default name="light_target" value="0.2, 0.0, 0.0"/>
-    <default name="intensity" value="10"/>
+    <default name="intensity" value="5"/>
     <!-- the disc's radiance: intensity / (pi light_radius^2); set it with light_radius -->
-    <default name="disc_radiance" value="1273.2395"/>
+    <default name="disc_radiance" value="636.61977"/>
     <default name="level" value="3"/>
 
     <include filename="data/soft_shadows_$shadows.xml"/>

@@ -32,6 +32,8 @@ ELBOW_DEG = 50.0
 #: the body's UV seam runs along ring vertex SEAM_SEGMENT (of 8; 2: the top of the arm,
 #: where the camera sees it cross the shadows)
 SEAM_SEGMENT = 2
+#: gap (uv units) between the body's UV island and the texture's left and right edges
+UV_GUTTER = 0.01
 HAND_DEG = -35.0
 CUTOFF_DEG = 60.0
 #: Jensen et al. 2001, Table 2, skin 1: reduced scattering and absorption, mm^-1 (R, G, B)
@@ -58,14 +60,16 @@ def posed_arm():
     return m
 
 
-def _move_seam(m, k0: int, segments: int = 8) -> np.ndarray:
+def _move_seam(m, k0: int, segments: int = 8, gutter: float = UV_GUTTER) -> np.ndarray:
     """Face-corner UVs with the body's cylindrical seam moved from u = 0 to ring vertex
-    ``k0``: u -> u - k0/n, wrapped per quad (the caps, v < 0.25, keep theirs)."""
+    ``k0`` (u -> u - k0/n, wrapped per quad) and the body's island kept ``gutter`` away
+    from the texture's left and right edges, as UV layouts pad their islands (the caps,
+    v < 0.25, keep theirs)."""
     uv = m.face_uvs.reshape(-1, 4, 2).copy()
     body = np.all(uv[:, :, 1] >= 0.25 - 1e-9, 1)
     u = uv[body, :, 0] - k0 / segments
     u[np.min(u, 1) < -1e-9] += 1.0
-    uv[body, :, 0] = u
+    uv[body, :, 0] = gutter + (1.0 - 2.0 * gutter) * u
     return uv.reshape(-1, 2)
 
 
