@@ -7,7 +7,26 @@ The far-field hair fibre model of Marschner, Jensen, Cammarano, Worley and Hanra
 S = sum_p M_p(theta_h) N_p(theta_d, phi) / cos^2(theta_d), with the cubic azimuthal root
 solve, Bravais indices, Fresnel, absorption along the physical chord (correcting the
 printed erratum), the TRT caustic / glint treatment and elliptical fibres.  The maths
-lives in :mod:`mi_gems.hair.marschner`; this plugin is the Mitsuba binding.
+lives in :mod:`mi_gems.hair.marschner` (lobes), :mod:`~mi_gems.hair.marschner_solver`
+(roots, fast maths), :mod:`~mi_gems.hair.marschner_sampler` (sampling) and
+:mod:`~mi_gems.hair.marschner_energy` (energy conservation); this plugin is the Mitsuba
+binding.  The model is checked against rays traced through the fibre's cross section
+(:mod:`mi_gems.validation.ref_fibre_trace`, sharing no code with it).
+
+Energy: by default (``energy_conserving``) each lobe's longitudinal factor is normalised
+over theta_o, N_p is taken on the specular cone and the TRT glint never adds energy, so the
+fibre never reflects more than it receives (albedo <= 0.976 for any theta_i without
+absorption); ``energy_conserving=false`` is the paper's S, whose albedo is 1.053 at
+theta_i = 60 deg and up to 1.47 with a strong glint
+(``python -m mi_gems.validation.case_marschner furnace``).  Multiple-scattering references
+should keep the default.  A TT or TRT lobe carrying less than ``lobe_threshold`` of R's
+energy at every angle is not computed (dark hair: TRT), decided at load and on every
+update.
+
+Sampling: the lobe by its share of the albedo, theta_o from a truncated logistic of the
+lobe's width (every sample is a valid direction, at every theta_i), phi from phi(p, h) for
+uniform h (R, TT, with the solver's own phi) or a smooth TRT proposal; the pdf is exact,
+bounded, and passes Mitsuba's chi2 (SphericalDomain, res 201) up to theta_i = 89 deg.
 
 Drop-in replacement for Mitsuba's ``hair`` on ``bsplinecurve`` and ``linearcurve``
 (same frame: local +y = fibre tangent, z = normal; ``eval()`` returns S cos(theta_o), so
@@ -20,8 +39,10 @@ rgb variants only.
 ``alpha_trt``, ``beta``, ``beta_tt``, ``beta_trt`` independently (changing ``alpha`` does not
 re-derive ``alpha_tt``), ``sigma_a`` (whatever absorption description was given), ``eta``,
 ``eccentricity``, ``glint`` and the caustic parameters; updates are range-checked and do not
-recompile kernels, except switching ``eccentricity`` between 1 and < 1 (which decides whether
-the elliptical TRT term is traced at all).
+recompile kernels (the energy tables are refreshed in place), except switching
+``eccentricity`` between 1 and < 1 (which decides whether the elliptical TRT term is traced
+at all) and an update that moves a lobe across ``lobe_threshold``.  ``energy_conserving``
+needs a JIT variant (its tables are built with vectorised kernels).
 
 .. pluginparameters::
 

@@ -6,8 +6,11 @@ Nalu's factorised Marschner (NVIDIA 2004; GPU Gems 2, ch. 23): the fibre BSDF of
 :monosp:`marschner`, S = sum_p M_p(theta_h) N_p(theta_d, phi) / cos^2(theta_d), evaluated
 with bilinear Dr.Jit texture lookups instead of the maths:
 
-* the M table over (sin theta_i, sin theta_o) holds (M_R, M_TT, M_TRT, cos theta_d);
-* the N tables over (cos theta_d, cos phi) hold N_R and the coloured N_TT (absorption
+* the M table over (sin theta_i, sin theta_o) holds (M_R, M_TT, M_TRT, cos theta_d) (with
+  ``energy_conserving``, the default, M_p / W_p(theta_i): the full model's normalised
+  longitudinal factor);
+* the N tables over (cos theta_d, cos phi) -- (cos theta_i, cos phi) when energy
+  conserving, N taken on the specular cone -- hold N_R and the coloured N_TT (absorption
   baked in) -- Nalu's RGBA table -- and the coloured N_TRT, packed in one 8-channel
   texture fetched as one packet per texel.  N_R is stored divided by |cos(phi/2)| and
   multiplied back at lookup (it vanishes like a square root of 1 + cos(phi) at phi = pi,
@@ -17,7 +20,7 @@ with bilinear Dr.Jit texture lookups instead of the maths:
 The tables are built at load time from the very lobe functions of :monosp:`marschner`
 (:mod:`mi_gems.hair.marschner`, through :mod:`mi_gems.hair.table`), every texel
 prefiltered over its footprint (midpoint sub-samples, 4x4 for M, 2x4 for N), in a
-handful of Dr.Jit kernels (about 0.1 s at 128^2 on 2 cores).  Same parameters,
+handful of Dr.Jit kernels (``mi-gems bench marschner_table``: build).  Same parameters,
 defaults, validation, frame convention (local +y = fibre tangent, z = normal; true
 tangent on ``linearcurve``) and ``eval()`` convention (S cos(theta_o)) as
 :monosp:`marschner`, plus ``resolution``, ``nalu_compat`` and ``mipmap``.  JIT rgb
@@ -38,14 +41,19 @@ mip level is then skipped (``dr.if_stmt``), so ``mipmap`` costs little where it 
 nothing.
 
 Sampling is table-driven and exact (sample() and pdf() read the same arrays): lobe
-probabilities over sin theta_i from the full model's lobe-energy estimate, theta_h from
-the M_p Gaussian (widened by the table's texel and mixed with 10 % of a wide Gaussian),
-|phi| from a piecewise-constant density per cos theta_d row proportional to the
-luminance of the N_p that eval uses (5 % uniform mixed in), so weights stay bounded.
+probabilities over sin theta_i from the full model's lobe-energy estimate, theta_o from the
+full model's truncated, pole-warped lobe density (widened by the table's texel; every
+sample is a valid direction), |phi| from a continuous piecewise-linear density per row of
+cos theta_d (cos theta_i) proportional to the luminance of the N_p that eval uses (5 %
+uniform over its support mixed in), its bin drawn by Walker's alias method, so weights stay
+bounded.  Mitsuba's chi2 (SphericalDomain, res 201) passes up to theta_i = 89 deg.  Single
+lobes or narrow ones at coarse resolutions draw some directions where the tabulated lobe is
+exactly zero (unbiased; up to 2.6 % of the samples for ``lobes="tt"``, beta 2 deg, 32^2).
 
 Changing a parameter through ``mi.traverse`` rebuilds only the tables it affects (alpha*
 and beta* the M table; eta, sigma_a, eccentricity and the caustic parameters the N and
-sampling tables), and nothing when no value changed.  An elliptical fibre
+sampling tables; all of them when a lobe crosses ``lobe_threshold``), and nothing when no
+value changed.  An elliptical fibre
 (``eccentricity`` < 1) has N_TRT averaged over the half angle phi_h (the table has no
 phi_h axis), which :monosp:`marschner` evaluates pointwise.
 

@@ -4,6 +4,11 @@
   CPU seconds: the CPU time is robust to other processes sharing the machine), with a
   cost floor -- the same scene with a diffuse BSDF on the hair -- that shows how much of
   the render is the hair BSDF at all (curve intersection dominates);
+* the shading overhead t(BSDF) - t(diffuse) (CPU, same scene, spp and seeds) of each hair
+  BSDF, and its ratio to hair's (goal for marschner_table: <= 0.5, issue 13), blond and
+  dark, at the scenes' max_depth 6 and at max_depth 2 (one bounce: the BSDF's own cost,
+  less of the difference in where its sampled rays go: a far-field fibre BSDF sends more
+  of them into the hair than hair's near-field R lobe);
 * the BSDF alone: eval, eval_pdf and sample per call inside one symbolic loop (the
   megakernel form a render uses, minus the tracing);
 * table build time at 128^2 (first load, and a rebuild through mi.traverse).
@@ -28,16 +33,32 @@ def _clock(fn, repeats: int) -> dict:
     return {"wall_s": min(wall), "cpu_s": min(cpu)}
 
 
-def _render_times(size, spp: int, repeats: int) -> dict:
+def _render_times(size, spp: int, repeats: int, scene: str = "nalu_hair.xml", max_depth: int = 6) -> dict:
     from mi_gems.render import load_scene, render
     from mi_gems.validation.case_marschner_table import _variant_scene
-    scenes = {name: load_scene("nalu_hair.xml", size=size, spp=spp, bsdf_type=name)
+    scenes = {name: load_scene(scene, size=size, spp=spp, bsdf_type=name, max_depth=max_depth)
               for name in ("marschner_table", "marschner", "hair")}
-    scenes["floor (diffuse hair)"] = load_scene(_variant_scene("nalu_hair.xml", hair_bsdf=FLOOR_BSDF),
-                                                size=size, spp=spp)
-    out = {name: _clock(lambda seed=0, s=s: render(s, spp=spp, seed=seed), repeats)
-           for name, s in scenes.items()}
-    return out
+    scenes["floor (diffuse hair)"] = load_scene(_variant_scene(scene, hair_bsdf=FLOOR_BSDF),
+                                                size=size, spp=spp, max_depth=max_depth)
+    for s in scenes.values():                               # compile everything first
+        render(s, spp=spp, seed=0)
+    runs = {name: {"wall": [], "cpu": []} for name in scenes}
+    for k in range(repeats):                                # interleaved: the load hits all alike
+        for name, s in scenes.items():
+            c0, t0 = time.process_time(), time.perf_counter()
+            render(s, spp=spp, seed=k + 1)
+            runs[name]["wall"].append(time.perf_counter() - t0)
+            runs[name]["cpu"].append(time.process_time() - c0)
+    return {name: {"wall_s": min(r["wall"]), "cpu_s": min(r["cpu"])} for name, r in runs.items()}
+
+
+def _overheads(r: dict) -> dict:
+    f = r["floor (diffuse hair)"]["cpu_s"]
+    ov = {name: r[name]["cpu_s"] - f for name in ("marschner_table", "marschner", "hair")}
+    return {"overhead_cpu_s": ov,
+            "table_overhead_vs_hair": ov["marschner_table"] / ov["hair"],
+            "marschner_overhead_vs_hair": ov["marschner"] / ov["hair"],
+            "table_render_vs_hair": r["marschner_table"]["cpu_s"] / r["hair"]["cpu_s"]}
 
 
 def _bsdf_times(lanes: int, iters: int, repeats: int) -> dict:
@@ -115,10 +136,14 @@ def _build_times(resolution: int = 128) -> dict:
 
 @benchmark("marschner_table")
 def bench_marschner_table(quick: bool = False) -> dict:
-    size, spp, reps = ((64, 64), 8, 2) if quick else ((128, 128), 32, 3)
+    size, spp, reps = ((64, 64), 8, 2) if quick else ((128, 128), 32, 5)
     out = {"scene": "nalu_hair.xml", "size": list(size), "spp": spp}
     out["build"] = _build_times(128)
     r = out["render"] = _render_times(size, spp, reps)
+    out["shading_overhead"] = {"blond max_depth=6": _overheads(r)}
+    for scene, hair in (("nalu_hair_dark.xml", "dark"), ("nalu_hair.xml", "blond")):
+        for md in ((2, 6) if hair == "dark" else (2,)):
+            out["shading_overhead"][f"{hair} max_depth={md}"] = _overheads(_render_times(size, spp, reps, scene, md))
     t, m, h, f = (r[k]["cpu_s"] for k in ("marschner_table", "marschner", "hair", "floor (diffuse hair)"))
     out["render_ratio_vs_marschner_cpu"] = t / m
     out["render_ratio_vs_hair_cpu"] = t / h
@@ -130,5 +155,6 @@ def bench_marschner_table(quick: bool = False) -> dict:
         t = b[op]["marschner_table"]["cpu_s"]
         out[f"bsdf_{op}_ratio_vs_marschner_cpu"] = t / b[op]["marschner"]["cpu_s"]
         out[f"bsdf_{op}_ratio_vs_hair_cpu"] = t / b[op]["hair"]["cpu_s"]
-    out["targets"] = {"render_ratio_vs_marschner": 0.7, "render_ratio_vs_hair": 0.7, "build_128_s": 0.5}
+    out["targets"] = {"render_ratio_vs_marschner": 0.7, "render_ratio_vs_hair": 0.7, "build_128_s": 0.5,
+                      "table_overhead_vs_hair": 0.5}
     return out

@@ -10,7 +10,9 @@ Fibers", SIGGRAPH 2003) with two texture lookups instead of the maths:
 
 * the **M table**, indexed by (sin theta_i, sin theta_o), holds
   (M_R, M_TT, M_TRT, cos theta_d)      with theta_h = (theta_i + theta_o)/2, theta_d = (theta_o - theta_i)/2;
-* the **N tables**, indexed by (cos theta_d, cos phi), hold N_R and the coloured N_TT
+* the **N tables**, indexed by (cos theta_d, cos phi) -- (cos theta_i, cos phi) for the
+  energy-conserving model (``n_at_theta_i``), which takes N on the specular cone -- hold
+  N_R and the coloured N_TT
   (absorption baked in) and the coloured N_TRT, in one texture ``n`` = (N_TT.rgb, N_R,
   N_TRT.rgb, 0) -- Nalu's RGBA N table plus a second RGB one, fetched together as one
   8-wide packet per texel.  N_R is stored divided by |cos(phi/2)| (multiplied back at lookup): it
