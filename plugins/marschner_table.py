@@ -48,7 +48,7 @@ cos theta_d (cos theta_i) proportional to the luminance of the N_p that eval use
 uniform over its support mixed in), its bin drawn by Walker's alias method, so weights stay
 bounded.  Mitsuba's chi2 (SphericalDomain, res 201) passes up to theta_i = 89 deg.  Single
 lobes or narrow ones at coarse resolutions draw some directions where the tabulated lobe is
-exactly zero (unbiased; up to 2.6 % of the samples for ``lobes="tt"``, beta 2 deg, 32^2).
+exactly zero (unbiased; ``python -m mi_gems.validation.case_marschner_table zero_valued``).
 
 Changing a parameter through ``mi.traverse`` rebuilds only the tables it affects (alpha*
 and beta* the M table; eta, sigma_a, eccentricity and the caustic parameters the N and

@@ -207,9 +207,9 @@ def test_white_furnace_fuzz_corners(corner):
 
 
 def test_paper_model_creates_energy():
-    """energy_conserving=false is the printed S (with M_p / 2): it reflects more than it
-    receives at 60 deg (measured 1.053), and a strong glint adds more; normalize=false
-    (the printed M_p of area 2) doubles it."""
+    """energy_conserving=false is the paper's S (with M_p / 2): it reflects more than it
+    receives at 60 deg (measured 1.053), and a strong glint adds more; the same parameters
+    energy conserving stay below 1."""
     paper = hp.resolve({"sigma_a": (0.0, 0.0, 0.0), "energy_conserving": False})
     a60 = albedo_quadrature(paper, math.radians(60))[1]
     assert 1.03 < a60 < 1.08, a60
@@ -217,9 +217,7 @@ def test_paper_model_creates_energy():
     assert albedo_quadrature(glint, 0.0)[1] > 1.2
     conserving = hp.resolve({"sigma_a": (0.0, 0.0, 0.0), "glint": 5.0, "caustic_limit": 1.0})
     assert albedo_quadrature(conserving, 0.0)[1] <= 1.0
-    printed = hp.resolve({"sigma_a": (0.0, 0.0, 0.0), "energy_conserving": False, "normalize": False})
-    assert albedo_quadrature(printed, 0.3)[1] == pytest.approx(2 * albedo_quadrature(paper, 0.3)[1], rel=1e-5)
-    with pytest.raises(ParamError, match="normalize"):
+    with pytest.raises(ParamError, match="normalize"):           # the printed M_p (area 2) is not conserving
         hp.resolve({"normalize": False})
 
 

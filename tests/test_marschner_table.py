@@ -54,8 +54,8 @@ def test_eval_matches_marschner_and_converges(sigma, tol, tol99):
     bm = _bsdf("marschner", sigma_a=sigma)
     errs = {r: _lobe_error(_bsdf(resolution=r, sigma_a=sigma, mipmap=False), bm) for r in (32, 128, 256)}
     mean128, p99_128 = errs[128]
-    # about one percent at the default resolution (measured: mean 1.0 % blond and dark,
-    # 99th percentile 10-18 %)
+    # about one percent at the default resolution (measured over 10^6 pairs: mean 1.0 % blond
+    # and dark, 99th percentile 10.7 % / 18.2 %: python -m mi_gems.validation.case_marschner_table lobe_errors)
     assert mean128 < tol, errs
     assert p99_128 < tol99, errs
     # the table converges to the full model as the resolution grows

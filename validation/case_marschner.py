@@ -255,7 +255,10 @@ def weights_and_stress(n_per_set: int, chunk: int = 1_000_000) -> dict:
 def chi2_sweep(bsdf_type: str = "marschner", n: int = 1_000_000, betas=(5.0, 10.0, 20.0),
                thetas=(0.0, 30.0, 45.0, 60.0, 70.0, 80.0, 85.0, 89.0), extra_params: dict | None = None) -> dict:
     """Mitsuba's own chi2 (BSDFAdapter, SphericalDomain, res 201) over beta x theta_i x
-    blond/dark, wi = (cos theta_i, sin theta_i, 0); each test at the 1 % level."""
+    blond/dark, wi = (cos theta_i, sin theta_i, 0); each test at the 1 % level.  Lobes
+    narrower than beta = 8 deg get ires = 16 (the harness's own trapezoid quadrature of the
+    pdf, 4 points per cell side by default, misses up to 0.1 % of a 10 deg wide lobe near
+    the fibre's poles: measured at beta = 5 deg, theta_i = 89 deg)."""
     from mi_gems.hair import params as hp
     from mi_gems.hair.chi2 import spherical_chi2
     runs = []
@@ -263,8 +266,9 @@ def chi2_sweep(bsdf_type: str = "marschner", n: int = 1_000_000, betas=(5.0, 10.
         for name, sig in (("blond", (0.2, 0.3, 0.5)), ("dark", hp.DARK_SIGMA_A)):
             for ti in thetas:
                 r = spherical_chi2(bsdf_type, {"beta": beta, "sigma_a": {"type": "rgb", "value": list(sig)},
-                                               **(extra_params or {})}, ti, n)
-                runs.append({"beta": beta, "hair": name, "theta_i": ti, "passed": r["passed"],
+                                               **(extra_params or {})}, ti, n, ires=16 if beta < 8.0 else 4)
+                runs.append({"beta": beta, "hair": name, "theta_i": ti, "ires": 16 if beta < 8.0 else 4,
+                             "passed": r["passed"],
                              "p_value": r["p_value"], "histogram_sum": r["histogram_sum"]})
     return {"passed": sum(r["passed"] for r in runs), "total": len(runs),
             "min_p_value": min(r["p_value"] for r in runs if r["p_value"] is not None),
@@ -318,6 +322,8 @@ if __name__ == "__main__":
     figs = {"fibre_trace": lambda: fibre_trace(100_000 if quick else 400_000),
             "elliptical_caustic": elliptical_caustic, "furnace": furnace, "lost_fraction": lost_fraction,
             "chi2": lambda: chi2_sweep(n=200_000 if quick else 1_000_000),
+            "chi2_beta5": lambda: {b: chi2_sweep(b, n=1_000_000, betas=(5.0,))
+                                   for b in ("marschner", "marschner_table")},
             "weights": lambda: weights_and_stress(10 ** 6 if quick else 10 ** 7)}
     out = {k: f() for k, f in figs.items() if not what or k in what} if what else _extra(quick)
     print(json.dumps(out, indent=1))

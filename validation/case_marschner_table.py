@@ -121,10 +121,48 @@ def lobe_errors(resolutions=(16, 32, 64, 128, 256, 512), n_pairs=1_000_000, seed
     return out
 
 
+def chi2(quick: bool = False) -> dict:
+    """Mitsuba's chi2 (SphericalDomain, res 201) of the table's sampling, beta x theta_i up to
+    89 deg x blond/dark (the sweep of ``case_marschner.chi2_sweep``), default resolution."""
+    from mi_gems.validation.case_marschner import chi2_sweep
+    if quick:
+        return chi2_sweep("marschner_table", n=200_000, betas=(10.0,), thetas=(0.0, 80.0, 89.0))
+    return chi2_sweep("marschner_table")
+
+
+def zero_valued_samples(n: int = 200_000) -> dict:
+    """Fraction of table samples (pdf > 0) whose value is exactly 0 -- directions where the
+    tabulated lobe vanishes although the Gaussian-like theta proposal reaches them (unbiased,
+    but Mitsuba's BSDFAdapter counts them as lost) -- worst over theta_i in {0, 30, 60, 70, 80,
+    89, -89} deg, and the largest sample weight."""
+    import math
+
+    import drjit as dr
+    import mitsuba as mi
+    out = {}
+    for res in (32, 128):
+        for lobes in ("tt", "r,tt,trt"):
+            for beta in (2.0, 7.5):
+                b = mi.load_dict({"type": "marschner_table", "resolution": res, "lobes": lobes, "beta": beta})
+                rng = np.random.default_rng(0)
+                zmax, wmax = 0.0, 0.0
+                for t in (0, 30, 60, 70, 80, 89, -89):
+                    t = math.radians(t)
+                    si = dr.zeros(mi.SurfaceInteraction3f, n)
+                    si.wi = mi.Vector3f(math.cos(t) * math.cos(0.4), math.sin(t), math.cos(t) * math.sin(0.4))
+                    u = rng.random((3, n)).astype(np.float32)
+                    bs, w = b.sample(mi.BSDFContext(), si, mi.Float(u[0]), mi.Point2f(u[1], u[2]))
+                    w, pdf = np.array(w), np.array(bs.pdf)
+                    zmax = max(zmax, float(((w.max(0) == 0) & (pdf > 0)).mean()))
+                    wmax = max(wmax, float(w.max()))
+                out[f"res={res} lobes={lobes} beta={beta:g}"] = {"zero_valued": zmax, "largest_weight": wmax}
+    return out
+
+
 def _extra(quick: bool) -> dict:
     if quick:
-        return lobe_errors(resolutions=(32, 128), n_pairs=100_000)
-    return lobe_errors()
+        return {"lobe_errors": lobe_errors(resolutions=(32, 128), n_pairs=100_000), "chi2": chi2(True)}
+    return {"lobe_errors": lobe_errors(), "chi2": chi2(), "zero_valued_samples": zero_valued_samples()}
 
 
 def _source_digest(scene_file: str) -> str:
@@ -191,3 +229,15 @@ def cases():
         ))
     out += [_equal_sample_case("blond", True), _equal_sample_case("dark", True)]
     return out
+
+
+if __name__ == "__main__":
+    import json
+    import sys
+
+    import mi_gems  # noqa: F401
+    quick = "--quick" in sys.argv
+    what = [a for a in sys.argv[1:] if not a.startswith("--")] or ["lobe_errors", "chi2"]
+    figs = {"lobe_errors": lambda: lobe_errors(resolutions=(32, 128), n_pairs=100_000) if quick else lobe_errors(),
+            "chi2": lambda: chi2(quick), "zero_valued": zero_valued_samples}
+    print(json.dumps({k: figs[k]() for k in what}, indent=1))

@@ -13,7 +13,7 @@ theta_o = 2 theta_h - theta_i (centre 2 alpha_p - theta_i, width 2 beta_p; heavi
 the Gaussian, so weights stay bounded, and a closed-form CDF: no erf in the pdf) truncated
 to [-pi/2, pi/2] (inverse CDF, so every sample is a valid direction: none is lost at grazing
 angles), then
-warped within ~:data:`POLE_EPS` of the fibre's poles: the pole distance x = pi/2 - |theta|
+warped within ~:data:`POLE_EPS` (half the lobe's width if less) of the fibre's poles: the pole distance x = pi/2 - |theta|
 of the sample becomes x' with x = C x'^3 / (x'^2 + 3 eps^2) (a bijection of each hemisphere,
 ~the identity beyond a few eps; its inverse is the one real root of a cubic), so that the
 density per unit solid angle falls to 0 at the poles (like the pole distance) instead of
@@ -51,12 +51,21 @@ ENERGY_THETA_MAX = math.radians(75.0)   # lobe energies: |theta_d| clamped (graz
 GLINT_MIX = 0.3                  # share of TRT azimuthal samples drawn from the glint lobes
 ECC_UNIFORM_MIX = 0.1            # defensive uniform share for elliptical TRT
 
-#: width (radians) of the polar warp of theta_o: the density per solid angle is bounded
-#: by ~q(pole) / POLE_EPS instead of growing like 1/cos(theta_o)
+#: width (radians) of the polar warp of theta_o, at most: the density per solid angle falls
+#: to 0 at the poles instead of growing like 1/cos(theta_o).  A lobe narrower than
+#: POLE_EPS / POLE_EPS_PER_WIDTH gets a warp POLE_EPS_PER_WIDTH times its width (else a
+#: narrow lobe at a pole, both directions grazing, would meet a density warped to 0 where
+#: its value peaks: weights of 5e3 at beta = 0.5 deg)
 POLE_EPS = 0.05
+POLE_EPS_PER_WIDTH = 0.5
 _SQRT2 = math.sqrt(2.0)
-#: the warp x = C x'^3 / (x'^2 + 3 eps^2) maps [0, pi/2] onto itself
-_WARP_C = ((0.5 * math.pi) ** 2 + 3.0 * POLE_EPS ** 2) / (0.5 * math.pi) ** 2
+
+
+def _warp_eps(sigma):
+    """(eps, C) of the polar warp of a lobe of width sigma: x = C x'^3 / (x'^2 + 3 eps^2) maps
+    [0, pi/2] onto itself."""
+    eps = dr.minimum(POLE_EPS, POLE_EPS_PER_WIDTH * sigma)
+    return eps, 1.0 + 3.0 * dr.square(eps) * (1.0 / (0.5 * math.pi) ** 2)
 
 _GL_NODES = (0.5,)       # 1-point Gauss-Legendre (midpoint) on [0, 1]: an estimate for sampling
 
@@ -100,14 +109,15 @@ def sample_theta_o(u, mu, sigma):
     t_tail = t_b + dr.log(dr.maximum(r + u * (1.0 - r), 1e-30))
     x = m + s * dr.select(tail, t_tail, t)
     th = dr.clip(sgn * x, -0.5 * PI, 0.5 * PI)
-    return dr.mulsign(0.5 * PI - _unwarp_distance(0.5 * PI - dr.abs(th)), th)
+    return dr.mulsign(0.5 * PI - _unwarp_distance(0.5 * PI - dr.abs(th), sigma), th)
 
 
-def _unwarp_distance(d):
+def _unwarp_distance(d, sigma):
     """The warped pole distance x' >= 0 of a pole distance x = d: the one real root of
     x'^3 - (x/C) x'^2 - 3 eps^2 (x/C) = 0 (Cardano, the solver's own)."""
-    a = -d * (1.0 / _WARP_C)
-    b = 3.0 * POLE_EPS * POLE_EPS * a
+    eps, c = _warp_eps(sigma)
+    a = -d * rcp_pos(c)
+    b = 3.0 * eps * eps * a
     P = -a * a * (1.0 / 3.0)
     Q = 2.0 / 27.0 * a * a * a + b
     y = solve_depressed_cubic(P, Q, three=False)[0][0]
@@ -116,11 +126,13 @@ def _unwarp_distance(d):
 
 def pdf_theta_o(theta_o, mu, sigma):
     """Density per d(theta_o) of :func:`sample_theta_o` (exact)."""
+    eps, c = _warp_eps(sigma)
+    e2 = dr.square(eps)
     xw = dr.maximum(0.5 * PI - dr.abs(theta_o), 0.0)
     x2 = dr.square(xw)
-    den = rcp_pos(x2 + 3.0 * POLE_EPS * POLE_EPS)
-    th = dr.mulsign(0.5 * PI - _WARP_C * x2 * xw * den, theta_o)
-    jac = _WARP_C * x2 * (x2 + 9.0 * POLE_EPS * POLE_EPS) * dr.square(den)   # d(pole distance) / d(warped one)
+    den = rcp_pos(x2 + 3.0 * e2)
+    th = dr.mulsign(0.5 * PI - c * x2 * xw * den, theta_o)
+    jac = c * x2 * (x2 + 9.0 * e2) * dr.square(den)          # d(pole distance) / d(warped one)
     sgn, m, s, inv_s, t_a, t_b, tail = _logistic_setup(mu, sigma)
     t = (sgn * th - m) * inv_s
     e = dr.exp(-dr.abs(t))

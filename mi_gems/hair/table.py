@@ -421,8 +421,8 @@ LOBE_PROB_FLOOR = 0.02
 #: logistic with the variance of a Gaussian of width 2 beta_s), beta_s = sqrt(beta^2 + blur^2)
 #: (blur: the M table's texel in theta, 1/(resolution cos theta_i) rad, which widens narrow
 #: lobes in the table).  (A defensive wider component is not needed: the logistic's tails are
-#: heavier than the tabulated Gaussian's; measured largest weight 6.8 without it, 6.5 with
-#: 10 % of a 1.5x wider one, res 32, beta 2 deg.)
+#: heavier than the tabulated Gaussian's; largest weights:
+#: ``python -m mi_gems.validation.case_marschner_table zero_valued``.)
 
 
 @dataclass
