@@ -181,9 +181,22 @@ def test_rays_at_patch_boundaries_never_pass_through():
     mixed_patch = np.zeros(surf.n_patches, bool)
     mixed_patch[surf.edge_patch[edges].reshape(-1)] = True
     tri, par, tp = T.triangles, T.tri_param, T.tri_patch
-    pts, nrm = [], []
+    pts, nrm, nrm2 = [], [], []
     P = T.positions
-    for a_, b_ in ((0, 1), (1, 2), (2, 0)):
+    # the triangle across every edge (edges welded by position)
+    _, wv = np.unique(P, axis=0, return_inverse=True)
+    wt = wv.reshape(-1)[tri]
+    ek = np.sort(np.concatenate([wt[:, [0, 1]], wt[:, [1, 2]], wt[:, [2, 0]]]), 1)
+    _, einv = np.unique(ek, axis=0, return_inverse=True)
+    einv = einv.reshape(-1)
+    etri = np.tile(np.arange(tri.shape[0]), 3)
+    order = np.argsort(einv, kind="stable")
+    pair = etri[order].reshape(-1, 2)                      # closed mesh: two per edge
+    other = np.empty(einv.size, np.int64)
+    other[order[0::2]], other[order[1::2]] = pair[:, 1], pair[:, 0]
+    gn = np.cross(P[tri[:, 1]] - P[tri[:, 0]], P[tri[:, 2]] - P[tri[:, 0]])
+    gn /= np.linalg.norm(gn, axis=1, keepdims=True)
+    for k_, (a_, b_) in enumerate(((0, 1), (1, 2), (2, 0))):
         pa, pb = par[:, a_], par[:, b_]
         on = ((pa[:, 0] == pb[:, 0]) & np.isin(pa[:, 0], (0.0, 1.0))) | \
              ((pa[:, 1] == pb[:, 1]) & np.isin(pa[:, 1], (0.0, 1.0)))
@@ -194,17 +207,24 @@ def test_rays_at_patch_boundaries_never_pass_through():
             q = (1 - w) * P[tri[on, a_]] + w * P[tri[on, b_]]
             # just across the edge, on the neighbour's side: in a crack if there is one
             # (not exactly on the shared edge, where float32 rounding decides)
+            # (perpendicular to the edge, in the triangle's plane, away from its centroid)
+            ed = P[tri[on, b_]] - P[tri[on, a_]]
+            ed /= np.linalg.norm(ed, axis=1, keepdims=True)
             out = q - cen
+            out -= np.sum(out * ed, 1, keepdims=True) * ed
             pts.append(q + 2e-5 * out / np.linalg.norm(out, axis=1, keepdims=True))
             nrm.append(g / np.linalg.norm(g, axis=1, keepdims=True))
-    p, n = np.concatenate(pts), np.concatenate(nrm)
+            nrm2.append(gn[other[k_ * tri.shape[0] + np.flatnonzero(on)]])
+    p, n, n2 = np.concatenate(pts), np.concatenate(nrm), np.concatenate(nrm2)
     # rays from the camera at the points that face it: a crack would let a ray through
     # to the far side of the arm (centimetres beyond) or out into the background
     cam_o = np.array([0.85, -0.12, 0.05])
     to = p - cam_o
     dist = np.linalg.norm(to, axis=1)
     d = to / dist[:, None]
-    facing = np.sum(-d * n, 1) > 0.3
+    # both triangles at the edge face the camera (at a silhouette edge the neighbour turns
+    # away, and the point just across lies outside the silhouette: a miss that is no crack)
+    facing = (np.sum(-d * n, 1) > 0.3) & (np.sum(-d * n2, 1) > 0.3)
     assert facing.sum() > 100
     o = np.repeat(cam_o[None], facing.sum(), 0)
     d = d[facing]

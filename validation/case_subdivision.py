@@ -1,7 +1,8 @@
 """Validation case ``subdivision``: screen-adaptive Catmull-Clark against the limit surface.
 
 Scene: Timbury's arm (112-quad control mesh) bent at the elbow by its skinning track,
-seen by the camera of ``timbury_arm.xml`` at 240x168.  Reference: the limit surface by
+seen by the camera of ``timbury_arm.xml``: rendered at 240x168, geometry figures at
+960x672 and a sweep of widths (see :func:`geometry_figures`).  Reference: the limit surface by
 uniform refinement to level 5 with limit projection (:mod:`mi_gems.geometry.reference`,
 no patch tree), rendered as a mesh with its limit normals.  Points: ``catmullclark``
 adaptive for max_error_px in {4, 2, 1, 0.5} and uniform levels 1..3.  ``extra``: per
@@ -18,10 +19,13 @@ import numpy as np
 
 from mi_gems.validate import Case, Point, Render
 
-SIZE = (240, 168)
+SIZE = (240, 168)          # the renders (FLIP against the limit-surface render)
+GEOM_SIZE = (960, 672)     # the geometry figures and the triangle ratio
+SWEEP = (360, 480, 720, 960, 1440, 1920)
 REF_LEVEL = 5
+GEOM_REF_LEVEL = 6        # the geometry figures: dense samples of level-4 triangles
 TOLS = (4.0, 2.0, 1.0, 0.5)
-LEVELS = (1, 2, 3)
+LEVELS = (1, 2, 3, 4)
 CAM = dict(origin=[0.40, -1.05, 0.30], target=[0.36, 0.0, 0.10], fov=42.0)
 
 
@@ -110,7 +114,25 @@ def _points(tols, levels):
     return pts
 
 
-def geometry_figures(tols=TOLS, levels=LEVELS, ref_level=REF_LEVEL, size=SIZE) -> dict:
+def _uniform_meeting(s, fr, cam, ref, ref_level, tol=1.0):
+    """The coarsest uniform level whose every edge is within tol px (measured on the
+    reference), and its triangle count."""
+    from mi_gems.geometry.tessellate import tessellate
+    from mi_gems.geometry import measure as ms
+    for L in range(0, s.depth + s.base_level):
+        U = tessellate(s, fr, cam, mode="uniform", level=L)
+        if ms.edge_errors(U, ref, ref_level, cam).max() <= tol:
+            return L, int(U.triangles.shape[0])
+    return None, None
+
+
+def geometry_figures(tols=TOLS, levels=LEVELS, ref_level=GEOM_REF_LEVEL, size=GEOM_SIZE,
+                     sweep=SWEEP) -> dict:
+    """Geometry figures at ``size`` (960x672: uniform refinement needs level 2 there, so
+    the comparison is not bounded by level 0 as it is at 240x168, where uniform level 1
+    already meets 1 px and no mesh can have fewer than 1/4 of its triangles), and the
+    adaptive/uniform triangle ratio at 1 px over a sweep of widths (the uniform level that
+    meets 1 px jumps by powers of two, so the ratio swings with the resolution)."""
     from mi_gems.geometry.surface import Surface
     from mi_gems.geometry.tessellate import tessellate
     from mi_gems.geometry.reference import uniform_limit_grid
@@ -120,7 +142,7 @@ def geometry_figures(tols=TOLS, levels=LEVELS, ref_level=REF_LEVEL, size=SIZE) -
     cam = camera(size)
     fr = s.frame(m.points)
     ref, _ = uniform_limit_grid(s.base, fr.base_points, ref_level)
-    out = {}
+    out = {"resolution": {"width": size[0], "height": size[1]}}
     runs = [("adaptive", f"max_error_px={e:g}", dict(max_error_px=e)) for e in tols] + \
            [("uniform", f"level={L}", dict(mode="uniform", level=L)) for L in levels]
     for fam, label, kw in runs:
@@ -141,7 +163,21 @@ def geometry_figures(tols=TOLS, levels=LEVELS, ref_level=REF_LEVEL, size=SIZE) -
     ada = out.get("adaptive max_error_px=1")
     if need and ada:
         out["ratio adaptive(1px) / uniform meeting 1px"] = {
-            "triangles": ada["triangles"] / min(r["triangles"] for r in need)}
+            "triangles": ada["triangles"] / min(r["triangles"] for r in need), "target": 0.25}
+    rows = {}
+    for w in sweep:
+        c = camera((w, w * 7 // 10))
+        T = tessellate(s, fr, c, max_error_px=1.0)
+        L, n = _uniform_meeting(s, fr, c, ref, ref_level)
+        rows[f"{w}x{w * 7 // 10}"] = {
+            "adaptive_triangles": int(T.triangles.shape[0]),
+            "adaptive_edge_err_max_px": float(ms.edge_errors(T, ref, ref_level, c).max()),
+            "uniform_level": L, "uniform_triangles": n,
+            "ratio": (T.triangles.shape[0] / n) if n else float("nan")}
+    if rows:
+        r = np.array([v["ratio"] for v in rows.values()])
+        out["ratio sweep (1 px)"] = dict(rows, geometric_mean=float(np.exp(np.mean(np.log(r)))),
+                                         max=float(r.max()), target=0.25)
     return out
 
 
@@ -151,8 +187,9 @@ def cases():
                  description="catmullclark (adaptive per direction, uniform) against the "
                              f"Catmull-Clark limit surface (uniform level {REF_LEVEL} + limit "
                              "projection) on Timbury's bent arm",
-                 reference=ref, points=_points(TOLS, LEVELS),
+                 reference=ref, points=_points(TOLS, LEVELS[:3]),
                  quick_points=_points((1.0,), (2,)), hdr=True,
                  extra=lambda quick: geometry_figures((1.0,) if quick else TOLS,
                                                       (2,) if quick else LEVELS,
-                                                      4 if quick else REF_LEVEL))]
+                                                      4 if quick else GEOM_REF_LEVEL,
+                                                      sweep=(480,) if quick else SWEEP))]

@@ -162,60 +162,163 @@ class PatchTree:
             lp = ln = np.zeros((0, 3))
         return nets, lp, ln
 
-    def evaluate(self, frame, root: np.ndarray, i: np.ndarray, j: np.ndarray, level: int):
+    def _basis_table(self):
+        """Cubic B-spline basis and derivative at every dyadic k / 2^depth (per topology)."""
+        tab = getattr(self, "_btab", None)
+        if tab is None:
+            b, d = bspline_basis(np.arange((1 << self.depth) + 1) / float(1 << self.depth))
+            tab = self._btab = np.ascontiguousarray(np.stack([b, d], -1).transpose(1, 0, 2))
+        return tab                                                     # (2^depth + 1, 4, 2)
+
+    def _locate(self, root, a, b):
+        """Tree leaf of every sample (a, b) / 2^depth of ``root``: (node, a, b, depth of the
+        node), (a, b) in units of the leaf's own 2^-(depth - node depth).  Only the samples
+        whose node is split descend (compacted level by level)."""
+        node = root.copy()
+        a = a.copy()
+        b = b.copy()
+        lg = np.zeros(root.shape, np.int64)
+        idx = np.flatnonzero(self.node_kind[node] == INTERIOR)
+        na, nb, nn = a[idx], b[idx], node[idx]
+        for d in range(self.depth):
+            if idx.size == 0:
+                break
+            h = 1 << (self.depth - d - 1)
+            qa = na >= h
+            qb = nb >= h
+            a2 = na - qa * h
+            b2 = nb - qb * h
+            k = np.where(qa, np.where(qb, 2, 1), np.where(qb, 3, 0))
+            s = np.choose(k, [a2, b2, h - a2, h - b2])
+            t = np.choose(k, [b2, h - a2, h - b2, a2])
+            nn = self.node_child[nn] + k
+            na, nb = s, t
+            more = self.node_kind[nn] == INTERIOR
+            done = ~more
+            di = idx[done]
+            node[di], a[di], b[di], lg[di] = nn[done], na[done], nb[done], d + 1
+            idx, na, nb, nn = idx[more], na[more], nb[more], nn[more]
+        return node, a, b, lg
+
+    def evaluate(self, frame, root: np.ndarray, i: np.ndarray, j: np.ndarray, level: int,
+                 normals: bool = True):
         """Limit positions and unit normals at (u, v) = (i, j) / 2^level of base patches
-        ``root`` (level <= depth).  ``frame`` is what :meth:`prepare` returned."""
+        ``root`` (level <= depth).  ``frame`` is what :meth:`prepare` returned; with
+        ``normals=False`` the normals are None (positions only, cheaper)."""
         nets, lp, ln = frame
         root = np.asarray(root, np.int64)
         shift = self.depth - int(level)
         if shift < 0:
             raise ValueError("PatchTree.evaluate: level exceeds the isolation depth")
-        a = np.asarray(i, np.int64) << shift
-        b = np.asarray(j, np.int64) << shift
-        size = np.full(root.shape, 1 << self.depth, np.int64)
-        node = root.copy()
-        for _ in range(self.depth):
-            inner = self.node_kind[node] == INTERIOR
-            if not np.any(inner):
-                break
-            h = size >> 1
-            qa = a >= h
-            qb = b >= h
-            a2 = a - qa * h
-            b2 = b - qb * h
-            k = np.where(qa, np.where(qb, 2, 1), np.where(qb, 3, 0))
-            s = np.choose(k, [a2, b2, h - a2, h - b2])
-            t = np.choose(k, [b2, h - a2, h - b2, a2])
-            node = np.where(inner, self.node_child[node] + k, node)
-            a = np.where(inner, s, a)
-            b = np.where(inner, t, b)
-            size = np.where(inner, h, size)
+        node, a, b, lg = self._locate(root, np.asarray(i, np.int64) << shift,
+                                      np.asarray(j, np.int64) << shift)
         kind = self.node_kind[node]
         pos = np.empty(root.shape + (3,))
-        nrm = np.empty(root.shape + (3,))
-        reg = kind == REGULAR
-        if np.any(reg):
-            u = a[reg] / size[reg]
-            v = b[reg] / size[reg]
-            bu, du = bspline_basis(u)
-            bv, dv = bspline_basis(v)
-            net = nets[self.node_patch[node[reg]]].reshape(-1, 16, 3)   # (m, 16, 3)
-            W = np.stack([(bu[:, None] * bv[None]).reshape(16, -1),
-                          (du[:, None] * bv[None]).reshape(16, -1),
-                          (bu[:, None] * dv[None]).reshape(16, -1)], 0)  # (3, 16, m)
-            r = np.matmul(W.transpose(2, 0, 1), net)                       # (m, 3, 3)
-            p, pu, pv = r[:, 0], r[:, 1], r[:, 2]
-            pos[reg] = p
-            nrm[reg] = safe_normalize(np.cross(pu, pv))
-        irr = ~reg
-        if np.any(irr):
-            aa, bb, ss = a[irr], b[irr], size[irr]
+        nrm = np.empty(root.shape + (3,)) if normals else None
+        reg = np.flatnonzero(kind == REGULAR)
+        if reg.size:
+            tab = self._basis_table()
+            Bu = tab[a[reg] << lg[reg]]                                    # (m, 4, 2)
+            Bv = tab[b[reg] << lg[reg]]
+            net = nets[self.node_patch[node[reg]]]                         # (m, 4, 4, 3) [a][b]
+            m = reg.size
+            if not normals:
+                # p = sum_a sum_b bu_a bv_b net_ab
+                W = (Bu[:, :, None, 0] * Bv[:, None, :, 0]).reshape(m, 16)
+                pos[reg] = np.einsum("mk,mkc->mc", W, net.reshape(m, 16, 3))
+            else:
+                T = np.matmul(net.transpose(0, 1, 3, 2).reshape(m, 12, 4), Bv)  # (m, 12, 2): [a c][bv dv]
+                R = np.matmul(T.reshape(m, 4, 6).transpose(0, 2, 1), Bu)        # (m, 6, 2): [c bv|dv][bu du]
+                R = R.reshape(m, 3, 2, 2)
+                pos[reg] = R[:, :, 0, 0]
+                nrm[reg] = safe_normalize(np.cross(R[:, :, 0, 1], R[:, :, 1, 0]))
+        irr = np.flatnonzero(kind != REGULAR)
+        if irr.size:
+            aa, bb = a[irr], b[irr]
+            ss = (1 << self.depth) >> lg[irr]
             if np.any(((aa != 0) & (aa != ss)) | ((bb != 0) & (bb != ss))):
                 raise ValueError("PatchTree.evaluate: a sample inside an irregular leaf")
             c = np.where(aa == 0, np.where(bb == 0, 0, 3), np.where(bb == 0, 1, 2))
             row = self.leaf_corner_row[self.node_patch[node[irr]], c]
             pos[irr] = lp[row]
-            nrm[irr] = ln[row]
+            if normals:
+                nrm[irr] = ln[row]
+        return pos, nrm
+
+    def evaluate_grid(self, frame, roots: np.ndarray, I: np.ndarray, J: np.ndarray, level: int,
+                      normals: bool = True):
+        """Samples (I[a], J[b]) / 2^level of every root: positions (R, nI, nJ, 3) and normals.
+
+        A regular node's grid is two matrix products with the B-spline basis of its rows and
+        columns; a split node hands each quadrant of the grid to its child (in the child's
+        rotated parameters), so an extraordinary patch is evaluated as the grids of its
+        regular sub-patches, and its irregular leaves only at their corners."""
+        roots = np.asarray(roots, np.int64)
+        shift = self.depth - int(level)
+        if shift < 0:
+            raise ValueError("PatchTree.evaluate_grid: level exceeds the isolation depth")
+        A = np.asarray(I, np.int64) << shift
+        B = np.asarray(J, np.int64) << shift
+        return self._grid(frame, roots, A, B, 0, normals)
+
+    def _grid(self, frame, nodes, A, B, d, normals):
+        nets, lp, ln = frame
+        m, nI, nJ = nodes.size, A.size, B.size
+        pos = np.empty((m, nI, nJ, 3))
+        nrm = np.empty((m, nI, nJ, 3)) if normals else None
+        if m == 0 or nI == 0 or nJ == 0:
+            return pos, nrm
+        kind = self.node_kind[nodes]
+        r = np.flatnonzero(kind == REGULAR)
+        if r.size:
+            tab = self._basis_table()
+            K = 2 if normals else 1
+            Bu = tab[A << d][:, :, :K].transpose(1, 0, 2).reshape(4, nI * K)
+            Bv = tab[B << d][:, :, :K].transpose(1, 0, 2).reshape(4, nJ * K)
+            n = r.size
+            net = nets[self.node_patch[nodes[r]]]                           # (n, a, b, c)
+            T = net.transpose(0, 1, 3, 2).reshape(n * 12, 4) @ Bv               # (n a c, J kv)
+            T = T.reshape(n, 4, 3 * nJ * K).transpose(0, 2, 1).reshape(-1, 4) @ Bu
+            T = T.reshape(n, 3, nJ, K, nI, K)                                  # [c, J, kv, I, ku]
+            pos[r] = T[:, :, :, 0, :, 0].transpose(0, 3, 2, 1)
+            if normals:
+                pu = T[:, :, :, 0, :, 1].transpose(0, 3, 2, 1)
+                pv = T[:, :, :, 1, :, 0].transpose(0, 3, 2, 1)
+                nrm[r] = safe_normalize(np.cross(pu, pv))
+        H = 1 << (self.depth - d)
+        q = np.flatnonzero(kind == IRREGULAR)
+        if q.size:
+            ca = np.where(A == 0, 0, np.where(A == H, 1, -1))
+            cb = np.where(B == 0, 0, np.where(B == H, 1, -1))
+            if np.any(ca < 0) or np.any(cb < 0):
+                raise ValueError("PatchTree.evaluate: a sample inside an irregular leaf")
+            corner = np.array([[0, 3], [1, 2]])[ca[:, None], cb[None, :]]      # (nI, nJ)
+            row = self.leaf_corner_row[self.node_patch[nodes[q]]][:, corner]   # (q, nI, nJ)
+            pos[q] = lp[row]
+            if normals:
+                nrm[q] = ln[row]
+        s = np.flatnonzero(kind == INTERIOR)
+        if s.size:
+            h = H >> 1
+            lo_a, hi_a = np.flatnonzero(A < h), np.flatnonzero(A >= h)
+            lo_b, hi_b = np.flatnonzero(B < h), np.flatnonzero(B >= h)
+            child = self.node_child[nodes[s]]
+            # child k's (s, t) from the parent's quadrant (a2, b2): 0: (a2, b2), 1: (b2, h - a2),
+            # 2: (h - a2, h - b2), 3: (h - b2, a2); transposed blocks for 1 and 3
+            quads = ((0, lo_a, lo_b, A[lo_a], B[lo_b], False),
+                     (1, hi_a, lo_b, B[lo_b], h - (A[hi_a] - h), True),
+                     (2, hi_a, hi_b, h - (A[hi_a] - h), h - (B[hi_b] - h), False),
+                     (3, lo_a, hi_b, h - (B[hi_b] - h), A[lo_a], True))
+            for k, ia, jb, S, Tt, tr in quads:
+                if ia.size == 0 or jb.size == 0:
+                    continue
+                p, nn = self._grid(frame, child + k, S, Tt, d + 1, normals)
+                if tr:
+                    p = p.transpose(0, 2, 1, 3)
+                    nn = nn.transpose(0, 2, 1, 3) if normals else None
+                pos[np.ix_(s, ia, jb)] = p
+                if normals:
+                    nrm[np.ix_(s, ia, jb)] = nn
         return pos, nrm
 
     @property

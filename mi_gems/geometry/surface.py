@@ -171,8 +171,12 @@ class Surface:
         nets, lp, ln = self.tree.prepare(x0)
         return Frame(nets, lp, ln, x0)
 
-    def evaluate(self, frame: Frame, patch, i, j, level: int):
-        return self.tree.evaluate(frame.as_tuple(), patch, i, j, level)
+    def evaluate(self, frame: Frame, patch, i, j, level: int, normals: bool = True):
+        return self.tree.evaluate(frame.as_tuple(), patch, i, j, level, normals)
+
+    def evaluate_grid(self, frame: Frame, patches, I, J, level: int, normals: bool = True):
+        """Samples (I[a], J[b]) / 2^level of every patch: (P, nI, nJ, 3) positions, normals."""
+        return self.tree.evaluate_grid(frame.as_tuple(), patches, I, J, level, normals)
 
     def uv_at(self, patch, u, v):
         """Bilinear face-varying UV of base patches at (u, v)."""
