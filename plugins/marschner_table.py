@@ -162,7 +162,7 @@ phi_h axis), which :monosp:`marschner` evaluates pointwise.
 
  * - nalu_compat
    - |boolean|
-   - Reproduce the demo's N_TRT ~= N_TT (one N table for both) (Default: False).
+   - Reproduce the demo's N_TRT ~= N_TT (one N table for both; not energy conserving: blond albedo 1.37 at theta_i = 0, clear 1.79, so multiple scattering brightens) (Default: False).
 
  * - mipmap
    - |boolean|
@@ -202,7 +202,8 @@ from mi_gems.registry import register_plugin
 TABLE_SPEC = [
     Param("resolution", int, 128, "Texels per table axis (M table over (sin theta_i, sin theta_o), "
           "N tables over (cos theta_d, cos phi))", range=(16, 1024)),
-    Param("nalu_compat", bool, False, "Reproduce the demo's N_TRT ~= N_TT (one N table for both)"),
+    Param("nalu_compat", bool, False, "Reproduce the demo's N_TRT ~= N_TT (one N table for both; not energy "
+          "conserving: blond albedo 1.37 at theta_i = 0, clear 1.79, so multiple scattering brightens)"),
     Param("mipmap", bool, True, "Mip chain of each table; the level follows the ray footprint where "
           "Mitsuba provides ray differentials (camera rays), level 0 otherwise"),
 ]

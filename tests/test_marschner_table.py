@@ -305,6 +305,28 @@ def test_sampling_estimates_the_tabulated_albedo(ti):
     assert np.allclose(w.mean(1), albedo, rtol=0.01, atol=4 * w.std(1).max() / math.sqrt(n)), (w.mean(1), albedo)
 
 
+def test_nalu_compat_samples_its_own_lobes():
+    """nalu_compat evaluates TRT with N_TT: its sampler picks TRT with N_TT's energy too
+    (before: TRT drawn with TRT's own, ~20x smaller, energy on blond hair: weights of 21),
+    so weights stay bounded; and the demo's simplification creates energy, as documented
+    (blond albedo ~1.37 at theta_i = 0: E[weight], unbiased, against the plain table's < 1)."""
+    ctx = mi.BSDFContext()
+    n = 200_000
+    rng = np.random.default_rng(4)
+    means = {}
+    for compat in (True, False):
+        b = _bsdf(nalu_compat=compat, sigma_a=BLOND_SIGMA_A)
+        for ti in (0.0, 30.0):
+            t = math.radians(ti)
+            wi = np.repeat([[math.cos(t) * math.cos(0.4), math.sin(t), math.cos(t) * math.sin(0.4)]], n, 0)
+            u = rng.random((3, n)).astype(np.float32)
+            bs, w = b.sample(ctx, _si(_V(wi)), mi.Float(u[0]), mi.Point2f(u[1], u[2]))
+            w = np.array(w)
+            assert np.all(np.isfinite(w)) and w.max() < 8.0, (compat, ti, w.max())
+            means[compat, ti] = w.mean(1)
+    assert means[True, 0.0][0] > 1.2 and means[False, 0.0][0] < 1.0, means
+
+
 from mi_gems.hair.chi2 import spherical_chi2  # noqa: E402
 
 

@@ -81,7 +81,11 @@ FULL_SWEEP = [("table", (16, 32, 64, 128, 256, 512), {"nalu_compat": False, "mip
 PATH_SWEEP = [("table", (16, 64, 128, 512), {"nalu_compat": False, "mipmap": True}),
               ("table no-mip", (128,), {"nalu_compat": False, "mipmap": False}),
               ("nalu_compat", (128,), {"nalu_compat": True, "mipmap": True})]
-QUICK_SWEEP = [("table", (32, 128), {"nalu_compat": False, "mipmap": True})]
+#: res 32 and 128 differ by less than the 16-spp noise of a path-traced point (the
+#: equal-sample case orders them); nalu_compat differs by far more, so the quick ranking
+#: can order it against the others
+QUICK_SWEEP = [("table", (32, 128), {"nalu_compat": False, "mipmap": True}),
+               ("nalu_compat", (128,), {"nalu_compat": True, "mipmap": True})]
 
 
 def lobe_errors(resolutions=(16, 32, 64, 128, 256, 512), n_pairs=1_000_000, seed=0) -> dict:
@@ -220,7 +224,15 @@ def cases():
             name=f"marschner_table_{hair}",
             description=f"Nalu's lookup-table Marschner (marschner_table) against the full model "
                         f"(marschner) on {SCENES[hair]} ({hair}), swept over the table resolution, "
-                        f"with and without nalu_compat (N_TRT ~= N_TT) and mipmap.",
+                        f"with and without nalu_compat (N_TRT ~= N_TT) and mipmap.  Path-traced: "
+                        f"the points' own Monte Carlo noise (relMSE* ~0.04 at 16 spp, 64x64) is far "
+                        f"above the table's error at res >= 32 (relMSE 2.7e-4 at res 32, 4.4e-6 at "
+                        f"res 128: mi-gems validate --quick --case marschner_table_eq_blond), so this "
+                        f"case cannot order the "
+                        f"resolutions; it orders nalu_compat (relMSE 0.11 in the equal-sample case, "
+                        f"relMSE* 2.9 here: N_TRT ~= N_TT gives blond hair an albedo of 1.37, and "
+                        f"the gain compounds over the bounces) against them. The equal-sample cases (marschner_table_eq_*) give the "
+                        f"noise-free ordering.",
             reference=Render(SCENES[hair], spp=1024, size=full_size, params={"bsdf_type": "marschner"}),
             quick_reference=Render(SCENES[hair], spp=128, size=quick_size, params={"bsdf_type": "marschner"}),
             points=_points(hair, full_size, 128, PATH_SWEEP),

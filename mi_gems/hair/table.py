@@ -439,7 +439,8 @@ class SamplingTables:
       of a density uniform over the support of N_p; sampled by inverting the CDF (a
       quadratic within the bin, the bin drawn in O(1) by Walker's alias method: 4 gathers);
       the sign of phi is a fair coin (N_p is even).
-      With ``nalu_compat`` the TRT density is N_TT's, as the compat evaluation uses it.
+      With ``nalu_compat`` the TRT density and lobe probability are N_TT's, as the compat
+      evaluation uses it.
     """
     lobe_prob: object      # mi.Float, 3 * n_i   (p-major)
     phi_pdf: object        # mi.Float, 3 * rows * (bins + 1): density of |phi| per radian at the nodes
@@ -469,6 +470,8 @@ def build_sampling_tables(n_fn: Callable, energy_fn: Callable, lobes: Sequence[s
         if name in lobes:
             E[p] = np.asarray(es[p] + dr.zeros(mi.Float, n_i), dtype=np.float64)
     on = np.array([n in lobes for n in LOBES])
+    if nalu_compat and on[1] and on[2]:
+        E[2] = E[1]          # the compat TRT carries N_TT's energy (else weights of ~20, blond)
     tot = np.maximum(E.sum(0), 1e-12)
     E = np.where(on[:, None], np.maximum(E, LOBE_PROB_FLOOR * tot), 0.0)
     P = E / E.sum(0, keepdims=True)
