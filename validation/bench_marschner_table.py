@@ -12,6 +12,14 @@
 * the BSDF alone: eval, eval_pdf and sample per call inside one symbolic loop (the
   megakernel form a render uses, minus the tracing);
 * table build time at 128^2 (first load, and a rebuild through mi.traverse).
+
+Reading the overhead: it is measured at EQUAL spp, so it mixes the BSDF's own cost with where
+its sampled rays go.  The table samples N_R with its Fresnel factor (lower variance: on dark
+hair, theta_i = 0, weight std 0.011 against marschner's 0.074) and so sends more rays forward
+into the hair (55 % of samples at |phi| > pi/2, marschner 30 %), whose paths then cost more.
+Measured 16 Dec 2026 under load (full run, CPU): table overhead / hair's 1.16 (blond, max_depth
+6), 4.5 (dark) against the goal 0.5 -- missed; per call the table's eval is 0.44x marschner's,
+its sample 0.71x, but 1.10x hair's (C++).
 """
 from __future__ import annotations
 
