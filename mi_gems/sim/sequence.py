@@ -59,7 +59,7 @@ from __future__ import annotations
 import json
 import math
 import os
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
@@ -285,6 +285,7 @@ class TrackContext:
     params: object          # mi.traverse(scene), shared by every track
     base_dir: str           # folder of the declaration (relative file names resolve here)
     decl: dict              # the whole declaration
+    tracks: list = field(default_factory=list)  # the tracks declared before this one
 
 
 #: simulation kind -> factory(declaration: dict, ctx: TrackContext) -> track.  A track has
@@ -318,7 +319,8 @@ class Sequence:
             if k not in self.params.keys():
                 raise UserError(f"animate: time parameter '{k}' is not in the scene")
         self.tracks = []
-        ctx = TrackContext(scene=scene, params=self.params, base_dir=decl.get("_dir", "."), decl=decl)
+        ctx = TrackContext(scene=scene, params=self.params, base_dir=decl.get("_dir", "."), decl=decl,
+                           tracks=self.tracks)
         for i, s in enumerate(decl.get("simulations", [])):
             kind = s.get("type")
             factory = TRACKS.get(kind)
