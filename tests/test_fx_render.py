@@ -111,6 +111,9 @@ def test_battle_scene_fires_splashes_and_hits():
         sizes = np.array(p[f"{shape}.sizes"])
         assert (sizes > 0).sum() == counts[kind]
     assert np.array(p["ball_hull.to_world"].matrix)[2][3] < -50         # struck: hidden
-    assert spray.pool.count >= 0 and np.all(np.isfinite(spray.pool.x))
+    # the hull plunges into the waves (boat track): spray rises from the waterline
+    assert spray.spray.last["max_plunge"] > spray.spray.p.threshold
+    assert spray.pool.emitted > 100 and spray.pool.count > 0
+    assert (np.array(p["fx_spray.sizes"]) > 0).sum() == spray.pool.count
     img = mi.render(scene, spp=1)
     assert np.all(np.isfinite(np.array(img)))

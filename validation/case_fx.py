@@ -90,7 +90,7 @@ def _lights(lit: bool) -> dict:
             "sun": {"type": "directional", "direction": list(SUN), "irradiance": SUN_IRRADIANCE}}
 
 
-def volume_dict(width, height, spp, lit=True, grid=GRID, max_depth=64) -> dict:
+def volume_dict(width, height, spp, lit=True, grid=GRID, max_depth=32) -> dict:
     """The reference: the puffs as a heterogeneous medium (albedo 0 when not ``lit``)."""
     import mitsuba as mi
     from mi_gems.fx.volume import box_transforms, splat
@@ -113,7 +113,7 @@ def volume_dict(width, height, spp, lit=True, grid=GRID, max_depth=64) -> dict:
 
 
 def sprites_dict(width, height, spp, lit=True, pattern="smoke", underside=0.55,
-                 max_depth=64) -> dict:
+                 max_depth=32) -> dict:
     """The approximation: the scene's smoke sprites (``particles`` + ``sprite``); load it
     with :func:`load_sprites` (the particles are set through ``mi.traverse``)."""
     P, s, C, _ = puffs()
@@ -205,7 +205,7 @@ def _volume(size, spp, lit=True, grid=GRID):
 
 
 def cases():
-    size, qsize = (192, 96), (128, 64)
+    size, qsize = (192, 96), (96, 48)
 
     def shade_points(sz, spps):
         out = []
@@ -229,8 +229,8 @@ def cases():
              description="Powder smoke of one shot as the talk's sprites (particles + sprite "
                          "texture, darker underside) vs the same Gaussian puffs as a "
                          "heterogeneous volume rendered by volpath (albedo 0.9, sun from above "
-                         "and sky); reference 1024 spp (quick: 256).",
-             reference=_volume(size, 1024), quick_reference=_volume(qsize, 256),
+                         "and sky); reference 1024 spp (quick: 128).",
+             reference=_volume(size, 1024), quick_reference=_volume(qsize, 128),
              points=shade_points(size, (4, 16, 64)), quick_points=shade_points(qsize, (4, 16)),
              x_axis="time"),
         Case(name="fx_smoke_opacity",
