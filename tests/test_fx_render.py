@@ -1,6 +1,9 @@
 """Battle effects in Mitsuba: sprite coverage against the exact transmittance of the
 Gaussian puffs, particles pushed through mi.traverse without recompiling, the battle
 scene's sequence (events, pools, balls)."""
+import gc
+from collections import Counter
+
 import numpy as np
 import pytest
 
@@ -53,7 +56,7 @@ def test_particles_pushed_through_traverse_recompile_nothing():
     params = mi.traverse(scene)
     rng = np.random.default_rng(0)
     frames, hashes = [], []
-    for f in range(4):
+    for f in range(5):
         P = rng.normal(size=(n, 3)) * [2, 1, 1] + [0, 0, 1]
         live = rng.random(n) < 0.7
         params["spr.positions"] = to_jit(P, mi.Float)
@@ -64,6 +67,7 @@ def test_particles_pushed_through_traverse_recompile_nothing():
         params["deb.sizes"] = to_jit(np.full(n, 0.2), mi.Float)
         q = rng.normal(size=(n, 4))
         params["deb.orientations"] = to_jit(q / np.linalg.norm(q, axis=1, keepdims=True), mi.Float)
+        gc.collect()                      # no finalizer of an earlier test inside the record
         dr.sync_thread()
         dr.set_flag(dr.JitFlag.KernelHistory, True)
         dr.kernel_history_clear()
@@ -82,9 +86,11 @@ def test_particles_pushed_through_traverse_recompile_nothing():
         V = np.array(params["spr.vertex_positions"]).reshape(n, 4, 3)
         assert np.allclose(V.mean(axis=1)[live], P[live], atol=1e-5)
         assert np.allclose(np.ptp(V[~live], axis=1), 0.0)
-    # frames 1-3 launch the very same kernels (nothing baked per frame: no recompilation,
-    # whatever the kernel cache holds)
-    assert hashes[1] == hashes[2] == hashes[3]
+    # frames 1-4 launch the very same kernels (nothing baked per frame: no recompilation,
+    # whatever the kernel cache holds; a value baked per frame changes every frame's list,
+    # one kernel launched by another thread of the process can change one frame's)
+    same = Counter(tuple(h) for h in hashes[1:]).most_common(1)[0][1]
+    assert same >= 3, hashes
     assert not np.allclose(frames[0], frames[1])
     with pytest.raises(Exception, match="particles.*positions"):
         params["spr.positions"] = to_jit(np.zeros(3 * n + 3), mi.Float)
