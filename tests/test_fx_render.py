@@ -2,7 +2,9 @@
 Gaussian puffs, particles pushed through mi.traverse without recompiling, the battle
 scene's sequence (events, pools, balls)."""
 import gc
-from collections import Counter
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -48,7 +50,7 @@ def _tiny_scene(n):
                     "bsdf": {"type": "diffuse", "reflectance": {"type": "mesh_attribute", "name": "vertex_color"}}}}
 
 
-def test_particles_pushed_through_traverse_recompile_nothing():
+def _frames_through_traverse():
     """Positions, sizes, fades, phases and orientations set every frame through
     mi.traverse: the same kernels every frame, the mesh where the particles are."""
     n = 32
@@ -89,12 +91,20 @@ def test_particles_pushed_through_traverse_recompile_nothing():
     # frames 1-4 launch the very same kernels (nothing baked per frame: no recompilation,
     # whatever the kernel cache holds; a value baked per frame changes every frame's list,
     # one kernel launched by another thread of the process can change one frame's)
-    same = Counter(tuple(h) for h in hashes[1:]).most_common(1)[0][1]
-    assert same >= 3, hashes
+    assert hashes[1] == hashes[2] == hashes[3] == hashes[4], hashes
     assert not np.allclose(frames[0], frames[1])
     with pytest.raises(Exception, match="particles.*positions"):
         params["spr.positions"] = to_jit(np.zeros(3 * n + 3), mi.Float)
         params.update()
+
+
+def test_particles_pushed_through_traverse_recompile_nothing():
+    """Run in a fresh interpreter: the kernel history of a long test process also holds
+    kernels of earlier tests' leftovers (seen in the full suite), a fresh one only ours."""
+    code = ("import sys; sys.path.insert(0, %r); import test_fx_render as T; "
+            "T._frames_through_traverse(); print('ok')" % os.path.dirname(os.path.abspath(__file__)))
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0 and r.stdout.strip().endswith("ok"), r.stderr[-3000:]
 
 
 def test_battle_scene_fires_splashes_and_hits():
