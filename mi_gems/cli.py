@@ -198,8 +198,15 @@ def cmd_render(args) -> int:
 def cmd_validate(args) -> int:
     from mi_gems.validate import run_cases, summary_table
     setup_runtime(args)
+    from mi_gems import dist
     log = (lambda *a: None) if args.quiet else (lambda *a: print(*a, flush=True))
-    res = run_cases(args.case or None, quick=args.quick, out=args.out, log=log)
+    if dist.wanted(args):
+        from mi_gems.dist.validate import run_cases as run_cases_dask
+        res = run_cases_dask(args.case or None, quick=args.quick, out=args.out, log=log,
+                             workers=args.workers, scheduler=args.scheduler,
+                             threads=args.threads, progress=not args.quiet)
+    else:
+        res = run_cases(args.case or None, quick=args.quick, out=args.out, log=log)
     print(summary_table(res))
     print(f"report: {os.path.abspath(os.path.join(args.out, 'report.html'))}")
     return 1 if res["errors"] else 0
@@ -273,6 +280,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", default="report", help="report folder (default: report)")
     s.add_argument("-q", "--quiet", action="store_true")
     add_runtime_options(s)
+    from mi_gems import dist
+    dist.add_options(s)                  # --workers, --scheduler (Dask)
     s.set_defaults(func=cmd_validate)
 
     s = sub.add_parser("bench", help="benchmarks against the anchors, in one process")

@@ -243,19 +243,22 @@ def _ranking(points: list[dict], images: list[np.ndarray], r1, r2) -> dict:
             "identical": identical, "readable": not unresolved}
 
 
-def run_case(case: Case, quick: bool, out: Path, log=print) -> dict:
+def run_case(case: Case, quick: bool, out: Path, log=print, done: dict | None = None) -> dict:
+    """One case's results.  ``done`` (:mod:`mi_gems.dist`): its images computed elsewhere,
+    ``{"refs": [(image, metadata), (image2, metadata2) if noisy], "points": [(image,
+    timing), ...]}``; without it they are computed here."""
     ref, points = case.select(quick)
     cdir = out / case.name
     cdir.mkdir(parents=True, exist_ok=True)
     res: dict[str, Any] = {"name": case.name, "description": case.description, "hdr": case.hdr,
                            "x_axis": case.x_axis, "points": [],
                            "significance": SIGNIFICANCE}
-    ref_img, ref_meta = reference_image(ref, log=log)
+    ref_img, ref_meta = reference_image(ref, log=log) if done is None else done["refs"][0]
     res["reference"] = dict(ref_meta)
     res["reference"]["summary"] = _describe(ref)
     noisy = is_noisy(ref)
     if noisy:
-        ref2, _ = reference_image(ref, seed_offset=1, log=log)
+        ref2, _ = reference_image(ref, seed_offset=1, log=log) if done is None else done["refs"][1]
         res["noise"] = _noise(ref_img, ref2, case.hdr)
     else:
         ref2 = ref_img
@@ -264,8 +267,11 @@ def run_case(case: Case, quick: bool, out: Path, log=print) -> dict:
     mio.write_png(cdir / "reference.png", ref_img)
     images = []
     for i, pt in enumerate(points):
-        log(f"  {case.name}: {pt.family} {pt.label}")
-        img, timing = _job_image(pt.job, case.repeats)
+        if done is None:
+            log(f"  {case.name}: {pt.family} {pt.label}")
+            img, timing = _job_image(pt.job, case.repeats)
+        else:
+            img, timing = done["points"][i]
         img = np.asarray(img, dtype=np.float32)
         m = metrics.all_metrics(img, ref_img, hdr=case.hdr)
         emap = m.pop("_flip_map")
@@ -308,14 +314,18 @@ def _save_flip_map(path: Path, emap: np.ndarray):
 
 
 def run_cases(names: Sequence[str] | None = None, quick: bool = False,
-              out: str | os.PathLike = "report", log=print) -> dict:
-    """Run the validation cases, write results.json + report.html under ``out``."""
+              out: str | os.PathLike = "report", log=print, compute=None) -> dict:
+    """Run the validation cases, write results.json + report.html under ``out``.
+
+    ``compute(cases, quick) -> fetch`` (:mod:`mi_gems.dist`) computes the cases' images
+    elsewhere; ``fetch(case)`` returns a case's ``done`` images for :func:`run_case`."""
     import mitsuba as mi
     import drjit as dr
     import mi_gems
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     cases, import_errors = discover_cases(names)
+    fetch = compute(cases, quick) if compute is not None else None
     results = {"mi_gems": mi_gems.__version__, "mitsuba": mi.__version__, "drjit": dr.__version__,
                "variant": mi.variant(), "quick": quick, "date": time.strftime("%Y-%m-%d %H:%M:%S"),
                "significance": SIGNIFICANCE, "cases": [], "errors": dict(import_errors)}
@@ -323,7 +333,8 @@ def run_cases(names: Sequence[str] | None = None, quick: bool = False,
         log(f"case {case.name}")
         t0 = time.perf_counter()
         try:
-            r = run_case(case, quick, out, log=log)
+            r = run_case(case, quick, out, log=log,
+                         done=None if fetch is None else fetch(case))
             r["wall_s"] = time.perf_counter() - t0
             results["cases"].append(r)
         except Exception as e:

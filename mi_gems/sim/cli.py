@@ -12,9 +12,15 @@ def cmd_animate(args) -> int:
     from ..cli import scene_options, setup_runtime
     from .sequence import animate
     setup_runtime(args)
+    from .. import dist
     size, spp, params = scene_options(args)
-    stats = animate(args.scene, args.frames, args.fps, args.out, anim=args.anim, spp=spp,
-                    size=size, progress=not args.quiet, params=params)
+    kw = dict(anim=args.anim, spp=spp, size=size, progress=not args.quiet, params=params)
+    if dist.wanted(args):
+        from ..dist.animate import animate as animate_dask
+        stats = animate_dask(args.scene, args.frames, args.fps, args.out, workers=args.workers,
+                             scheduler=args.scheduler, threads=args.threads, **kw)
+    else:
+        stats = animate(args.scene, args.frames, args.fps, args.out, **kw)
     if not args.quiet:
         print(f"animate: {stats['rendered']} frame(s) rendered, {stats['skipped']} already done, "
               f"in {args.out}")
@@ -36,4 +42,6 @@ def add_commands(subparsers) -> None:
     add_scene_options(s)                 # --spp, --size, -D: the same as mi-gems render
     s.add_argument("-q", "--quiet", action="store_true")
     add_runtime_options(s)               # --variant, --threads
+    from .. import dist
+    dist.add_options(s)                  # --workers, --scheduler
     s.set_defaults(func=cmd_animate)

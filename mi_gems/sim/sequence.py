@@ -71,7 +71,7 @@ from .hair import (FineHairs, HairSim, CurveShapeUpdater, head_sphere_scalp, loa
 from .particles import SolverParams, transform_points
 
 __all__ = ["Motion", "load_declaration", "declaration_path", "Sequence", "frame_paths",
-           "write_rest_curves", "animate"]
+           "write_rest_curves", "prepare", "write_frame", "animate"]
 
 
 def declaration_path(scene) -> Path:
@@ -426,14 +426,11 @@ def _check_manifest(out_dir, scene, decl, fps, spp, size, params):
         Path(tmp).write_text(json.dumps(key, indent=1))
 
 
-def animate(scene_file, frames: int, fps: float, out_dir, anim=None, spp=None, size=None,
-            progress: bool = True, params: dict | None = None, log=None) -> dict:
-    """Render ``frames`` frames of a scene's declared animation into ``out_dir``.
-
-    Returns {"rendered": n, "skipped": m, "frames": frames}.
-    """
-    from ..io import write_exr, write_png
-    from ..render import load_scene, render
+def prepare(scene_file, frames: int, fps: float, out_dir, anim=None, spp=None, size=None,
+            params: dict | None = None):
+    """What ``animate`` (serial or on Dask, :mod:`mi_gems.dist`) needs before rendering:
+    (scene path, declaration, frames still to render, scene overrides, stats).  Checks the
+    manifest of ``out_dir`` and writes the rest pose of every hair simulation beside it."""
     from ..paths import scene_path
     if not (1 <= int(frames) <= 10 ** 6):
         raise UserError(f"animate: --frames {frames} must be in [1, 1000000]")
@@ -443,20 +440,40 @@ def animate(scene_file, frames: int, fps: float, out_dir, anim=None, spp=None, s
     _check_manifest(out_dir, path, decl, fps, spp, size, params)
     todo = [f for f in range(frames) if not all(os.path.isfile(p) for p in frame_paths(out_dir, f))]
     stats = {"frames": int(frames), "rendered": 0, "skipped": int(frames) - len(todo)}
+    overrides = dict(params or {})
+    if todo:
+        # the curve shape must hold exactly the declared strands: write the rest pose beside
+        # the output and load the scene with it (a parameter the scene declares)
+        for i, s in enumerate([s for s in decl["simulations"] if s.get("type") == "hair"]):
+            key = s.get("file_param")
+            if key:
+                f = os.path.join(os.fspath(out_dir), f".rest_{i}.txt")
+                write_rest_curves(decl, f, i, settle=False)
+                overrides[key] = os.path.abspath(f)
+    return path, decl, todo, overrides, stats
+
+
+def write_frame(out_dir, frame: int, img) -> None:
+    """``frame_NNNN.exr`` and ``.png`` of a rendered frame (atomic)."""
+    from ..io import write_exr, write_png
+    exr, png = frame_paths(out_dir, frame)
+    write_exr(exr, img[..., :3] if img.shape[-1] >= 3 else img)
+    write_png(png, img[..., :3] if img.shape[-1] >= 3 else img)
+
+
+def animate(scene_file, frames: int, fps: float, out_dir, anim=None, spp=None, size=None,
+            progress: bool = True, params: dict | None = None, log=None) -> dict:
+    """Render ``frames`` frames of a scene's declared animation into ``out_dir``.
+
+    Returns {"rendered": n, "skipped": m, "frames": frames}.
+    """
+    from ..render import load_scene, render
+    path, decl, todo, overrides, stats = prepare(scene_file, frames, fps, out_dir, anim,
+                                                 spp, size, params)
     if not todo:
         return stats
-    overrides = dict(params or {})
-    # the curve shape must hold exactly the declared strands: write the rest pose beside
-    # the output and load the scene with it (a parameter the scene declares)
-    for i, s in enumerate([s for s in decl["simulations"] if s.get("type") == "hair"]):
-        key = s.get("file_param")
-        if key:
-            f = os.path.join(os.fspath(out_dir), f".rest_{i}.txt")
-            write_rest_curves(decl, f, i, settle=False)
-            overrides[key] = os.path.abspath(f)
     scene = load_scene(str(path), size=size, spp=spp, **overrides)
     seq = Sequence(scene, decl, fps)
-    it = todo
     bar = None
     if progress:
         from tqdm import tqdm
@@ -465,10 +482,7 @@ def animate(scene_file, frames: int, fps: float, out_dir, anim=None, spp=None, s
         for f in todo:
             seq.advance_to(f)
             seq.apply()
-            img = render(scene, spp=spp, seed=f)
-            exr, png = frame_paths(out_dir, f)
-            write_exr(exr, img[..., :3] if img.shape[-1] >= 3 else img)
-            write_png(png, img[..., :3] if img.shape[-1] >= 3 else img)
+            write_frame(out_dir, f, render(scene, spp=spp, seed=f))
             stats["rendered"] += 1
             if bar is not None:
                 bar.update(1)
