@@ -43,7 +43,6 @@ def client(tmp_path_factory):
     os.environ["MI_GEMS_CACHE"] = str(cache)
     try:
         with dist_cluster.connect(workers=2) as c:
-            c.cache_folder = str(cache)
             yield c
     finally:
         if old is None:
@@ -54,16 +53,11 @@ def client(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory):
-    """nalu_swim with 40 control hairs and 60 fine hairs, and its serial frames."""
+    """nalu_swim with 40 control hairs and 60 fine hairs (test_sim_sequence), and its
+    serial frames."""
+    from test_sim_sequence import _tiny_decl
     d = tmp_path_factory.mktemp("tiny_anim")
-    decl = json.loads((SCENES_DIR / "nalu_swim.anim.json").read_text())
-    h = decl["simulations"][0]
-    h["scalp"]["sphere"]["target"] = 40
-    h["fine"]["count"] = 60
-    h["control"]["particles"] = 8
-    decl["settle"] = 0.1
-    anim = d / "tiny.anim.json"
-    anim.write_text(json.dumps(decl))
+    anim = _tiny_decl(d)
     serial = d / "serial"
     animate("nalu_swim.xml", FRAMES, 24, serial, anim=str(anim), **KW)
     return str(anim), serial
@@ -172,3 +166,15 @@ def test_killed_worker_loses_no_frame(tmp_path, client, tiny):
     assert result["stats"]["rendered"] == FRAMES
     assert pids[w] not in {t["pid"] for t in result["stats"]["tasks"]}
     _same_frames(serial, out, FRAMES)
+
+
+def test_a_failing_task_reports_its_frame_in_one_line(client, capsys):
+    tr = dist_cluster.Tracker(2, "animate", "frame", progress=False)
+    tr.add(client.submit(int, "7", pure=False), 7, "frame 7")
+    tr.add(client.submit(int, "boom", pure=False), 8, "frame 8")
+    got = {}
+    tr.finish(lambda label, value: got.setdefault(label, value))
+    assert got == {7: 7}
+    msg = "animate: frame 8 failed: ValueError: invalid literal for int() with base 10: 'boom'"
+    assert tr.failures == [(8, msg)]
+    assert capsys.readouterr().err.strip().splitlines() == [msg]

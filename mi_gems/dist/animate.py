@@ -102,16 +102,18 @@ def render_frame(job: dict, frame: int, geometry: str, variant: str) -> dict:
     """Task: render one frame from its geometry file and write it (EXR + PNG)."""
     from .cluster import ensure_runtime
     ensure_runtime(variant)
-    from ..render import render
+    from ..render import kernel_stats, render
     from ..sim.sequence import frame_paths, write_frame
     t0 = time.perf_counter()
     scene, params = _scene(job)
     t1 = time.perf_counter()
-    apply_geometry(params, geometry)
-    img = render(scene, spp=job["spp"], seed=frame)
+    with kernel_stats() as ks:
+        apply_geometry(params, geometry)
+        img = render(scene, spp=job["spp"], seed=frame)
     write_frame(job["out"], frame, img)
     t2 = time.perf_counter()
     return {"frame": frame, "load_s": t1 - t0, "render_s": t2 - t1, "pid": os.getpid(),
+            "kernels_compiled": ks.compiled, "compile_ms": ks.compile_ms,
             "geometry_bytes": os.path.getsize(geometry),
             "frame_bytes": sum(os.path.getsize(p) for p in frame_paths(job["out"], frame))}
 
@@ -124,15 +126,12 @@ def animate(scene_file, frames: int, fps: float, out_dir, anim=None, spp=None, s
     Returns the serial statistics plus ``"tasks"`` (each frame's worker process, load and
     render time, geometry and frame bytes) and ``"simulate_s"`` (stepping in the client)."""
     import mitsuba as mi
-    from ..render import load_scene
-    from ..sim.sequence import Sequence, prepare
+    from ..sim.sequence import prepare
     from .cluster import Tracker, connect
-    path, decl, todo, overrides, stats = prepare(scene_file, frames, fps, out_dir, anim,
-                                                 spp, size, params)
+    path, seq, todo, overrides, stats = prepare(scene_file, frames, fps, out_dir, anim,
+                                                spp, size, params)
     if not todo:
         return stats
-    scene = load_scene(str(path), size=size, spp=spp, **overrides)
-    seq = Sequence(scene, decl, fps)
     rec = GeometryRecorder(seq.params)
     job = {"scene": str(path), "size": tuple(size) if size else None, "spp": spp,
            "overrides": overrides, "out": os.path.abspath(os.fspath(out_dir))}

@@ -429,9 +429,11 @@ def _check_manifest(out_dir, scene, decl, fps, spp, size, params):
 def prepare(scene_file, frames: int, fps: float, out_dir, anim=None, spp=None, size=None,
             params: dict | None = None):
     """What ``animate`` (serial or on Dask, :mod:`mi_gems.dist`) needs before rendering:
-    (scene path, declaration, frames still to render, scene overrides, stats).  Checks the
-    manifest of ``out_dir`` and writes the rest pose of every hair simulation beside it."""
+    (scene path, :class:`Sequence` on the loaded scene or None when nothing is left, frames
+    still to render, scene overrides, stats).  Checks the manifest of ``out_dir`` and
+    writes the rest pose of every hair simulation beside it."""
     from ..paths import scene_path
+    from ..render import load_scene
     if not (1 <= int(frames) <= 10 ** 6):
         raise UserError(f"animate: --frames {frames} must be in [1, 1000000]")
     path = scene_path(scene_file)
@@ -450,7 +452,10 @@ def prepare(scene_file, frames: int, fps: float, out_dir, anim=None, spp=None, s
                 f = os.path.join(os.fspath(out_dir), f".rest_{i}.txt")
                 write_rest_curves(decl, f, i, settle=False)
                 overrides[key] = os.path.abspath(f)
-    return path, decl, todo, overrides, stats
+    if not todo:
+        return path, None, todo, overrides, stats
+    scene = load_scene(str(path), size=size, spp=spp, **overrides)
+    return path, Sequence(scene, decl, fps), todo, overrides, stats
 
 
 def write_frame(out_dir, frame: int, img) -> None:
@@ -467,13 +472,10 @@ def animate(scene_file, frames: int, fps: float, out_dir, anim=None, spp=None, s
 
     Returns {"rendered": n, "skipped": m, "frames": frames}.
     """
-    from ..render import load_scene, render
-    path, decl, todo, overrides, stats = prepare(scene_file, frames, fps, out_dir, anim,
-                                                 spp, size, params)
+    from ..render import render
+    _, seq, todo, _, stats = prepare(scene_file, frames, fps, out_dir, anim, spp, size, params)
     if not todo:
         return stats
-    scene = load_scene(str(path), size=size, spp=spp, **overrides)
-    seq = Sequence(scene, decl, fps)
     bar = None
     if progress:
         from tqdm import tqdm
@@ -482,7 +484,7 @@ def animate(scene_file, frames: int, fps: float, out_dir, anim=None, spp=None, s
         for f in todo:
             seq.advance_to(f)
             seq.apply()
-            write_frame(out_dir, f, render(scene, spp=spp, seed=f))
+            write_frame(out_dir, f, render(seq.scene, spp=spp, seed=f))
             stats["rendered"] += 1
             if bar is not None:
                 bar.update(1)
