@@ -88,6 +88,21 @@ def test_animate_on_two_workers_is_bit_identical_and_split(tmp_path, client, tin
     _same_frames(serial, out, FRAMES)
 
 
+def test_kinds_that_change_the_scene_outside_its_parameters_are_refused(tmp_path):
+    from mi_gems.errors import UserError
+    from mi_gems.sim import sequence
+    sequence.register_track("ship_rig_probe", lambda d, ctx: object())
+    decl = {"simulations": [{"type": "ship_rig_probe"}]}
+    anim = tmp_path / "probe.anim.json"
+    anim.write_text(json.dumps(decl))
+    try:
+        with pytest.raises(UserError, match="ship_rig_probe.*without --workers"):
+            dist_animate.animate("cornell_box.xml", 1, 24, tmp_path / "o", anim=str(anim),
+                                 workers=2, **KW)
+    finally:
+        del sequence.TRACKS["ship_rig_probe"]
+
+
 def _tiny_case():
     def pts(integ):
         return [validate.Point(integ, f"spp={n}", validate.Render(

@@ -8,8 +8,10 @@ scene, shared by every track): every key a track sets is recorded, and after eac
 ``Sequence.apply()`` the current value of every key set so far is written to
 ``OUT/geometry/frame_NNNN.npz`` (atomic).  A worker sets those values on its own copy of
 the scene (:func:`apply_geometry`) and renders the frame with its seed.  A track that
-changes the scene other than through these parameters is not seen (none of the bundled
-kinds does: hair, boat, cloth, skinning, ship rig all write parameters).
+changes the scene other than through these parameters would not be seen: Dask
+rendering is refused for kinds not in :data:`PARAMS_ONLY_KINDS` (``ship_rig`` keeps its
+phone wires' true points and view in the BSDF object) unless the track class sets
+``params_only = True``.
 """
 from __future__ import annotations
 
@@ -22,6 +24,10 @@ from ..errors import UserError
 from ..io import atomic_path
 
 __all__ = ["GeometryRecorder", "apply_geometry", "geometry_path", "render_frame", "animate"]
+
+#: simulation kinds whose tracks change the scene only through its parameters (what the
+#: geometry files carry); a track class may also say so with ``params_only = True``
+PARAMS_ONLY_KINDS = {"hair", "boat", "cloth", "skinning"}
 
 _TRANSFORM = "T:"          # npz name prefix of a transform (its 4x4 matrix)
 _SCALAR = "S:"             # ... of a Python scalar
@@ -126,12 +132,17 @@ def animate(scene_file, frames: int, fps: float, out_dir, anim=None, spp=None, s
     Returns the serial statistics plus ``"tasks"`` (each frame's worker process, load and
     render time, geometry and frame bytes) and ``"simulate_s"`` (stepping in the client)."""
     import mitsuba as mi
-    from ..sim.sequence import prepare
+    from ..sim.sequence import load_declaration, prepare
     from .cluster import Tracker, connect
     path, seq, todo, overrides, stats = prepare(scene_file, frames, fps, out_dir, anim,
                                                 spp, size, params)
     if not todo:
         return stats
+    for d, tr in zip(load_declaration(path, anim).get("simulations", []), seq.tracks):
+        if d.get("type") not in PARAMS_ONLY_KINDS and not getattr(tr, "params_only", False):
+            raise UserError(f"animate --workers: simulation kind {d.get('type')!r} changes "
+                            f"the scene outside its parameters (not carried to the workers); "
+                            f"render this scene without --workers")
     rec = GeometryRecorder(seq.params)
     job = {"scene": str(path), "size": tuple(size) if size else None, "spp": spp,
            "overrides": overrides, "out": os.path.abspath(os.fspath(out_dir))}
