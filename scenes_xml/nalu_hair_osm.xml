@@ -27,6 +27,7 @@
     <default name="multiple_scattering" value="none"/>
     <default name="d_f" value="0.7"/>
     <default name="d_b" value="0.7"/>
+    <default name="fibre_count" value="poisson"/>
 
     <integrator type="osm_path">
         <integer name="max_depth" value="$max_depth"/>
@@ -34,6 +35,7 @@
         <string name="multiple_scattering" value="$multiple_scattering"/>
         <float name="d_f" value="$d_f"/>
         <float name="d_b" value="$d_b"/>
+        <string name="fibre_count" value="$fibre_count"/>
     </integrator>
 
     <sensor type="perspective" id="camera">

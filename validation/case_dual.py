@@ -195,7 +195,8 @@ def density_sweep(quick: bool = False, densities=None) -> dict:
 
 
 def density_factors(quick: bool = False, hair=None) -> dict:
-    """relMSE* and brightness of dual scattering (maps) for d_f, d_b in 0.5-1 (one at a time)."""
+    """relMSE* and brightness of dual scattering (maps) for d_f, d_b in 0.5-1 (one at a time,
+    the other at 0.7), and with the paper's count model a_f^n instead of the Poisson mean."""
     hair = hair or BLOND
     size = QUICK_SIZE if quick else SIZE
     r1, r2 = _refs(_b(hair), size, QUICK_B_SPP if quick else B_SPP)
@@ -206,6 +207,9 @@ def density_factors(quick: bool = False, hair=None) -> dict:
         for v in vals:
             img, _ = _timed(_osm_job(size, spp, seed=80, **_dual(hair, **{name: v})))
             out[f"{name}={v:g}"] = _errors(img, r1, r2)
+    # the maps' expected count: Poisson (default) against the paper's a_f^n
+    img, _ = _timed(_osm_job(size, spp, seed=80, **_dual(hair, fibre_count="mean")))
+    out["fibre_count=mean"] = _errors(img, r1, r2)
     return out
 
 

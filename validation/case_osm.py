@@ -139,7 +139,7 @@ def mitsuba_path_scene(size, spp, max_depth):
     from mi_gems.paths import SCENES_DIR, scene_path
     xml = open(scene_path(SCENE)).read()
     xml = xml.replace('<integrator type="osm_path">', '<integrator type="path">')
-    xml = re.sub(r'\s*<(string|float) name="(shadows|multiple_scattering|d_f|d_b)"[^>]*/>', "", xml)   # osm_path only
+    xml = re.sub(r'\s*<(string|float) name="(shadows|multiple_scattering|d_f|d_b|fibre_count)"[^>]*/>', "", xml)   # osm_path only
     xml, n = re.subn(r'<emitter type="osm"[^>]*>.*?(<emitter type="spot">.*?</emitter>)\s*</emitter>',
                      r"\1", xml, flags=re.S)
     if n != 1 or 'type="osm' in xml:
