@@ -21,12 +21,15 @@ path tracing.
 
 Equal-error speed-up: B is unbiased, so its relMSE* falls as c / spp; c is fitted on B's
 own points, B's time per sample measured in the same process, and the speed-up of an
-approximation with error e in time t is (c / e) t_per_spp / t.
+approximation with error e in time t is (c / e) t_per_spp / t.  Dual scattering's time is
+split into the maps' build (fixed: it does not grow with the image) and the render; the
+speed-up is given for one image (build + render) and for the render alone (the limit of
+large images).  Times are the fastest of a few runs (the machine is shared).
 
 Figures: ``mi-gems validate --case hair_multiple_scattering --case
 hair_multiple_scattering_dark`` (``--quick`` for the small version); each extra figure also
-alone: ``python -m mi_gems.validation.case_dual NAME`` (``slab``, ``density``, ``factors``,
-``tables``).
+alone: ``python -m mi_gems.validation.case_dual NAME`` (``slab``, ``density``, ``large``,
+``factors``, ``tables``, ``dark``).
 """
 from __future__ import annotations
 
@@ -128,10 +131,17 @@ def _errors(img, r1, r2) -> dict:
             "flip": metrics.flip(img, r1)[0], "mean_ratio": float(img.mean() / m.mean())}
 
 
-def _timed(job):
-    from mi_gems.render import timed
-    img, t, _, _ = timed(job)
-    return np.asarray(img, np.float32), t
+def _timed(job, repeats: int = 1):
+    """(image, seconds): one warm-up run, then the fastest of ``repeats`` runs (on a shared
+    machine the fastest run is the least disturbed one)."""
+    from mi_gems.render import Timer
+    img = job()
+    best = float("inf")
+    for _ in range(max(1, repeats)):
+        with Timer() as t:
+            img = job()
+        best = min(best, t.s)
+    return np.asarray(img, np.float32), best
 
 
 def equal_error_speedup(b_points, err, t) -> dict:
@@ -147,6 +157,36 @@ def equal_error_speedup(b_points, err, t) -> dict:
             "B_time_at_equal_error_s": spp_eq * per_spp, "speedup": spp_eq * per_spp / t}
 
 
+def _dual_split(hair, size, spps, r1, r2, bp, repeats, **kw):
+    """Dual scattering from the maps: the maps' build time apart (rebuilt ``repeats`` times),
+    then renders with built maps at each spp; the equal-error speed-up with the build
+    (one image: build + render) and without it (the render alone: what an animation's or a
+    large image's render costs beyond a fixed build)."""
+    from mi_gems.render import Timer, load_scene, render
+    sc = load_scene(SCENE, size=size, spp=spps[0], **_dual(hair, **kw))
+    render(sc, spp=1, seed=1)
+    em, integ = sc.emitters()[0], sc.integrator()
+    build = float("inf")
+    for _ in range(max(2, repeats)):
+        em.invalidate_maps()
+        with Timer() as t:
+            integ.prepare_scene(sc)
+        build = min(build, t.s)
+    out = {"build_s": build, "samples": em.maps.stats.get("samples")}
+    best = None
+    for spp in spps:
+        img, t = _timed(lambda spp=spp: render(sc, spp=spp, seed=60 + spp), repeats)
+        e = _errors(img, r1, r2)
+        err = max(e["relmse_corrected"], 1e-12)
+        s = equal_error_speedup(bp, err, build + t)
+        s_r = equal_error_speedup(bp, err, t)["speedup"]
+        out[f"spp{spp}"] = {**e, "render_s": t, "time_s": build + t, **s, "speedup_render_only": s_r}
+        if best is None or s["speedup"] > best["speedup"]:
+            best = {"spp": spp, **s, "speedup_render_only": s_r, "relmse_corrected": e["relmse_corrected"]}
+    out["best"] = best
+    return out
+
+
 def head_file(n: int) -> str:
     """The density sweep's head of ``n`` strands (grown once into the cache folder)."""
     from mi_gems.hair import strands
@@ -155,34 +195,33 @@ def head_file(n: int) -> str:
     return strands.cached_head(n, strands.density_radius(DENSITIES[-1]), **base)
 
 
-def density_sweep(quick: bool = False, densities=None) -> dict:
-    """Per head: dual scattering (maps, and rays on the densest) and B at a few spp against
-    a converged B; the equal-error speed-up of dual scattering over path tracing."""
-    dens = densities or ((1000, 5000) if quick else DENSITIES)
-    size = (32, 32) if quick else DENSITY_SIZE
-    b_spp = 128 if quick else DENSITY_B_SPP
-    out = {"size": list(size), "B_spp": b_spp, "fibre_radius": None, "heads": {}}
+def density_sweep(quick: bool = False, densities=None, size=None, b_spp=None, b_points=None) -> dict:
+    """Per head: B at a few spp and dual scattering from the maps (build apart) against a
+    converged B; the equal-error speed-up of dual scattering over path tracing (on the
+    densest head also dual scattering counted by shadow rays, and single scattering)."""
     from mi_gems.hair import strands
-    out["fibre_radius"] = strands.density_radius(DENSITIES[-1])
+    dens = densities or ((1000, 5000) if quick else DENSITIES)
+    size = size or ((32, 32) if quick else DENSITY_SIZE)
+    b_spp = b_spp or (128 if quick else DENSITY_B_SPP)
+    b_points = b_points or ((8, 32) if quick else (16, 64, 256))
+    dual_spp = (4, 8) if quick else (2, 4, 8, 16)
+    repeats = 1 if quick else 2
+    out = {"size": list(size), "B_spp": b_spp, "fibre_radius": strands.density_radius(DENSITIES[-1]),
+           "heads": {}}
     for n in dens:
         hair = {**BLOND, "hair_file": head_file(n)}
         r1, r2 = _refs(_b(hair), size, b_spp)
         row = {"strands": n, "strands_per_cm2": n / (strands.scalp_area(0.1) * 1e4)}
         bp = []
-        for spp in ((8, 32) if quick else (16, 64, 256)):
-            img, t = _timed(Render(SCENE, spp=spp, size=size, params=_b(hair), seed=50 + spp).compute)
+        for spp in b_points:
+            img, t = _timed(Render(SCENE, spp=spp, size=size, params=_b(hair), seed=50 + spp).compute,
+                            repeats if spp < 256 else 1)
             e = _errors(img, r1, r2)
             bp.append((spp, e["relmse_corrected"], t))
             row[f"B_spp{spp}"] = {**e, "time_s": t}
-        best = None
-        for spp in ((8,) if quick else (8, 16, 32)):
-            img, t = _timed(_osm_job(size, spp, seed=60 + spp, **_dual(hair)))
-            e = _errors(img, r1, r2)
-            s = equal_error_speedup(bp, max(e["relmse_corrected"], 1e-12), t)
-            row[f"dual_maps_spp{spp}"] = {**e, "time_s": t, **s}
-            if best is None or s["speedup"] > best["speedup"]:
-                best = {"spp": spp, **s, "relmse_corrected": e["relmse_corrected"]}
-        row["best_dual_maps"] = best
+        row["dual_maps"] = _dual_split(hair, size, dual_spp, r1, r2, bp, repeats)
+        # deeper paths: light from skin and backdrop traced, hair to hair by dual scattering
+        row["dual_maps_paths"] = _dual_split(hair, size, dual_spp, r1, r2, bp, repeats, max_depth=32)
         if n == dens[-1]:
             img, t = _timed(Render(SCENE, spp=16, size=size, params=_dual(hair, "rays"), seed=70).compute)
             e = _errors(img, r1, r2)
@@ -192,6 +231,12 @@ def density_sweep(quick: bool = False, densities=None) -> dict:
             row["single_spp64"] = {**_errors(img, r1, r2), "time_s": t}
         out["heads"][str(n)] = row
     return out
+
+
+def densest_large() -> dict:
+    """The densest head at 128 x 128: the maps' fixed build weighs less against the render."""
+    return density_sweep(False, densities=(DENSITIES[-1],), size=(128, 128), b_spp=512,
+                         b_points=(16, 64))
 
 
 def density_factors(quick: bool = False, hair=None) -> dict:
@@ -253,6 +298,7 @@ def extra(quick: bool, hair=None) -> dict:
     if not quick:
         out["density_factors"] = density_factors(False)
         out["density_sweep"] = density_sweep(False)
+        out["densest_large"] = densest_large()
         out["slab"] = slab()
     return out
 
@@ -317,8 +363,8 @@ def slab(spp_ref: int = 1024, spp: int = 128) -> dict:
 if __name__ == "__main__":      # python -m mi_gems.validation.case_dual NAME
     import json
     import mi_gems  # noqa: F401
-    fns = {"slab": slab, "density": density_sweep, "factors": density_factors, "tables": table_build,
-           "dark": dark_light}
+    fns = {"slab": slab, "density": density_sweep, "large": densest_large, "factors": density_factors,
+           "tables": table_build, "dark": dark_light}
     for name in sys.argv[1:] or ["tables"]:
         t0 = time.perf_counter()
         print(name, json.dumps(fns[name](), indent=1), f"({time.perf_counter() - t0:.0f} s)")
