@@ -53,6 +53,8 @@ DEEP = {"layout": "deep", "slices": 4}
 #: head's optical depth (mi_gems.hair.strands.density_radius)
 DENSITIES = (1000, 2500, 5000, 10000, 20000)
 DENSITY_SIZE, DENSITY_B_SPP = (48, 48), 1024
+#: cheaper maps for the speed-up on the densest head (osm parameters)
+CHEAP_MAPS = {"resolution": 256, "lod": 0.5}
 
 
 def _b(hair, **kw):
@@ -195,10 +197,13 @@ def head_file(n: int) -> str:
     return strands.cached_head(n, strands.density_radius(DENSITIES[-1]), **base)
 
 
-def density_sweep(quick: bool = False, densities=None, size=None, b_spp=None, b_points=None) -> dict:
+def density_sweep(quick: bool = False, densities=None, size=None, b_spp=None, b_points=None,
+                  cheap_maps: bool = False) -> dict:
     """Per head: B at a few spp and dual scattering from the maps (build apart) against a
     converged B; the equal-error speed-up of dual scattering over path tracing (on the
-    densest head also dual scattering counted by shadow rays, and single scattering)."""
+    densest head also dual scattering counted by shadow rays, and single scattering).
+    ``cheap_maps``: also maps of :data:`CHEAP_MAPS` (a quarter of the texels, half the
+    strands splatted: a quarter of the build)."""
     from mi_gems.hair import strands
     dens = densities or ((1000, 5000) if quick else DENSITIES)
     size = size or ((32, 32) if quick else DENSITY_SIZE)
@@ -222,6 +227,10 @@ def density_sweep(quick: bool = False, densities=None, size=None, b_spp=None, b_
         row["dual_maps"] = _dual_split(hair, size, dual_spp, r1, r2, bp, repeats)
         # deeper paths: light from skin and backdrop traced, hair to hair by dual scattering
         row["dual_maps_paths"] = _dual_split(hair, size, dual_spp, r1, r2, bp, repeats, max_depth=32)
+        if cheap_maps:
+            row["dual_cheap_maps"] = _dual_split(hair, size, dual_spp, r1, r2, bp, repeats, **CHEAP_MAPS)
+            row["dual_cheap_maps_paths"] = _dual_split(hair, size, dual_spp, r1, r2, bp, repeats,
+                                                       max_depth=32, **CHEAP_MAPS)
         if n == dens[-1]:
             img, t = _timed(Render(SCENE, spp=16, size=size, params=_dual(hair, "rays"), seed=70).compute)
             e = _errors(img, r1, r2)
@@ -236,7 +245,7 @@ def density_sweep(quick: bool = False, densities=None, size=None, b_spp=None, b_
 def densest_large() -> dict:
     """The densest head at 128 x 128: the maps' fixed build weighs less against the render."""
     return density_sweep(False, densities=(DENSITIES[-1],), size=(128, 128), b_spp=512,
-                         b_points=(16, 64))
+                         b_points=(16, 64), cheap_maps=True)
 
 
 def density_factors(quick: bool = False, hair=None) -> dict:
