@@ -9,14 +9,16 @@ opacity maps (Yuksel & Keyser 2008, the last layer extending to infinity) built 
 scene's hair curves (:mod:`mi_gems.hair.osm`, on the shadow-map machinery of
 :mod:`mi_gems.shadow`).
 
-**It needs the** :monosp:`osm_path` **integrator**, which builds the maps before the
-first render, rebuilds them when the hair control points or the light change through
+It needs the :monosp:`osm_path` integrator, which builds the maps before the first
+render, rebuilds them when the hair control points or the light change through
 ``mi.traverse``, traces this emitter's shadow rays against the non-hair geometry only
 (the maps stand in for the hair) and applies T with the shading fibre left out of its own
-shadow.  Under any other integrator the maps would be ignored, so rendering raises a
-one-line error (``osm: emitter 'key' needs the osm_path integrator ...``) at the first
-render (Mitsuba gives a Python emitter no hook at load time).  A scene without hair builds
-nothing (T = 1).
+shadow.  Under any other integrator the maps would be ignored, so a one-line error
+(``osm: emitter 'key' needs the osm_path integrator ...``) is raised at load for a scene
+loaded by ``mi-gems`` (``mi_gems.render.load_scene``: ``mi-gems render``, ``validate``,
+``bench``), and at the first render for a scene loaded by ``mi.load_file`` /
+``mi.load_dict`` directly (Mitsuba gives a Python emitter no hook at load time).  A scene
+without hair builds nothing (T = 1).
 
 .. pluginparameters::
 

@@ -36,9 +36,10 @@ offline variant).  The fibre statistics are integrated from the hair's ``marschn
 through ``mi.traverse``.  Reference: ``shadows="rays"``, ``multiple_scattering="none"``
 and a large ``max_depth`` (path tracing, reference B).
 
-A shadow-map emitter rendered by any other integrator raises a one-line error naming
-``osm_path``.  Scenes without hair or without shadow-map emitters build nothing and render
-like ``path``.  Extension point: :meth:`OSMPathIntegrator.emitter_sample` is the one
+A shadow-map emitter under any other integrator raises a one-line error naming
+``osm_path``: at load for scenes loaded by ``mi-gems`` (``mi_gems.render.load_scene``),
+at the first render for ``mi.load_file`` / ``mi.load_dict``.  Scenes without hair or
+without shadow-map emitters build nothing and render like ``path``.  Extension point: :meth:`OSMPathIntegrator.emitter_sample` is the one
 place where a sampled light is shadowed (``shadow_factor``) and shaded; dual scattering
 plugs in there (:meth:`OSMPathIntegrator.emitter_sample_dual`).
 
@@ -62,7 +63,7 @@ plugs in there (:meth:`OSMPathIntegrator.emitter_sample_dual`).
 
  * - fibre_self_shadow
    - |boolean|
-   - let a hair fibre occlude the shadow rays that leave it (as ``path`` does); off by default: the fibre BSDF is a far-field model that already accounts for the light crossing its own fibre (Default: False).
+   - let a hair fibre occlude the shadow rays that leave it; off by default: the fibre BSDF is a far-field model that already accounts for the light crossing its own fibre.  On the bundled hair scene the two settings differ by 0.006 % in mean brightness and both match Mitsuba's ``path`` (``python -m mi_gems.validation.case_osm anchor``: self_shadow_mean_ratio) (Default: False).
 
  * - multiple_scattering
    - |string|
@@ -106,7 +107,9 @@ from mi_gems.hair.dual_scene import DUAL_SPEC, DualScattering
 from mi_gems.hair.osm_scene import is_curve_shape
 from mi_gems.params import parse_props
 from mi_gems.registry import register_plugin
-from mi_gems.shadow import ShadowScenes, driving, is_shadow_map_emitter, ptr_ids, shape_ids
+from mi_gems.render import register_scene_hook
+from mi_gems.shadow import (ShadowScenes, driving, is_shadow_map_emitter, ptr_ids, require_driver,
+                            shape_ids)
 from mi_gems.shadow.params import PATH_SPEC
 
 # the tables live with the machinery (mi_gems.shadow.params) and the hair maths (dual_scene)
@@ -127,6 +130,9 @@ def _any_equal(value, ids):
 
 
 class OSMPathIntegrator(mi.SamplingIntegrator):
+    #: the driver of every shadow-map emitter (mi_gems.shadow.require_driver)
+    drives_shadow_maps = True
+
     def __init__(self, props):
         super().__init__(props)
         p = parse_props("osm_path", props, SPEC)
@@ -375,3 +381,4 @@ class OSMPathIntegrator(mi.SamplingIntegrator):
 
 register_plugin("integrator", "osm_path", OSMPathIntegrator,
                 variants=lambda v: v.startswith(("llvm_", "cuda_")))
+register_scene_hook("shadow_map_driver", require_driver)   # the load-time check

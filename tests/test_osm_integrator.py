@@ -265,6 +265,31 @@ def _with_box(tuft, x, z):
     return mi.load_dict(d, optimize=False)     # optimize=True would merge the box's mesh
 
 
+def test_osm_under_another_integrator_is_an_error_at_load(tuft):
+    """Through mi_gems.render.load_scene (mi-gems render / validate / bench) the same line
+    comes at load, before anything is rendered; under osm_path the scene loads."""
+    from mi_gems.errors import one_line
+    from mi_gems.render import load_scene
+    from mi_gems.shadow import ShadowMapError
+    d = scene_dict({"type": "osm", "id": "key", "resolution": 32, "l": dict(SPOT)}, tuft,
+                   integrator="path", spp=1, res=8)
+    msg = None
+    try:
+        load_scene(d)
+    except ShadowMapError as err:
+        msg = one_line(err)
+        del err
+    gc.collect()
+    assert msg == ("osm: emitter 'key' needs the osm_path integrator "
+                   "(<integrator type=\"osm_path\">): another integrator would ignore its maps")
+    # the refused scene does not break a later render of another scene under path
+    plain = scene_dict(dict(SPOT), tuft, integrator="path", spp=1, res=8)
+    assert np.array(mi.render(load_scene(plain))).max() > 0
+    d["integrator"] = {"type": "osm_path", "max_depth": 2}
+    sc = load_scene(d)
+    assert np.all(np.isfinite(np.array(mi.render(sc))))
+
+
 def test_moving_non_hair_geometry_moves_its_shadow(tuft):
     """The maps stand in for the hair only: a box between the spot and the floor casts a
     ray-traced shadow.  After moving it through mi.traverse the image is the one of a scene

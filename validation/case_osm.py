@@ -215,16 +215,22 @@ def anchor(size, spp, depths=(2, 32)) -> dict:
     """Reference A / B (``osm_path``, ``shadows=rays``) against Mitsuba's ``path`` on the
     same scene, spot unwrapped (:func:`mitsuba_path_scene`): mean ratio, relMSE between
     the two, and relMSE between two seeds of ``path`` (the noise level)."""
+    import mitsuba as mi
     from mi_gems import metrics
-    from mi_gems.render import render
+    from mi_gems.render import load_scene, render
     out = {}
     for md in depths:
-        ours = _render(size, spp, seed=51, hair_shadows="rays", max_depth=md)
+        sc = load_scene(SCENE, size=size, spp=spp, **_scene_params(hair_shadows="rays", max_depth=md))
+        ours = render(sc, spp=spp, seed=51)
+        # the same samples with fibre_self_shadow: how much a fibre's own shadow would matter
+        selfsh = np.array(mi.render(sc, spp=spp, seed=51, integrator=mi.load_dict(
+            {"type": "osm_path", "max_depth": md, "shadows": "rays", "fibre_self_shadow": True})))
         theirs = mitsuba_path_scene(size, spp, md)
         t1, t2 = render(theirs, spp=spp, seed=52), render(theirs, spp=spp, seed=53)
         out[f"max_depth={md}"] = {"mean_ratio": float(ours.mean() / t1.mean()),
                                   "relmse": metrics.relmse(ours, t1),
-                                  "path_noise_relmse": metrics.relmse(t2, t1)}
+                                  "path_noise_relmse": metrics.relmse(t2, t1),
+                                  "self_shadow_mean_ratio": float(selfsh.mean() / ours.mean())}
     return {"size": list(size), "spp": spp, **out}
 
 

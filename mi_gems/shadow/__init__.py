@@ -48,7 +48,9 @@ Mitsuba side
     the base class of shadow-map emitters for the active variant: wraps one nested delta
     light (``nested_emitter(plugin, values)`` validates it), forwards sampling to it, and
     raises ``ShadowMapError`` (one line naming the plugin and ``osm_path``) when a render
-    by another integrator samples it (``driving()`` marks the driver's renders).  A subclass implements ``casters(scene)``
+    by another integrator samples it (``driving()`` marks the driver's renders), and
+    ``require_driver(scene)`` raises the same line when ``mi_gems.render.load_scene``
+    loads such an emitter under another integrator.  A subclass implements ``casters(scene)``
     (the shapes its maps stand for), ``update_maps(scene)``, ``clear_maps(scene)`` and
     ``visibility(si, active)`` (in [0, 1]); see :mod:`mi_gems.shadow.emitter`.
 ``osm_path`` (``plugins/osm_path.py``)
@@ -79,11 +81,11 @@ Example: an opaque depth map and its shadow test, from the pieces
 from .light import LIGHT_KINDS, Light
 from .maps import LayeredMap, bilinear_taps, in_map, nearest_texel
 from .projection import MAX_HALF_ANGLE, Projection, fit_projection, orthonormal_basis
-from .emitter import (DRIVER, ShadowMapError, driving, emitter_base, is_shadow_map_emitter,
-                      nested_emitter)
+from .emitter import (DRIVER, ShadowMapError, drives_shadow_maps, driving, emitter_base,
+                      is_shadow_map_emitter, nested_emitter, require_driver)
 from .mitsuba import ParamWatch, ShadowScenes, light_from_emitter, ptr_ids, shape_ids
 
 __all__ = ["Light", "LIGHT_KINDS", "Projection", "fit_projection", "MAX_HALF_ANGLE",
            "orthonormal_basis", "LayeredMap", "bilinear_taps", "nearest_texel", "in_map",
            "emitter_base", "nested_emitter", "ShadowMapError", "DRIVER", "is_shadow_map_emitter", "driving",
-           "ParamWatch", "ShadowScenes", "light_from_emitter", "ptr_ids", "shape_ids"]
+           "require_driver", "drives_shadow_maps", "ParamWatch", "ShadowScenes", "light_from_emitter", "ptr_ids", "shape_ids"]

@@ -20,13 +20,18 @@ The protocol the integrator relies on (``plugins/osm_path.py``):
   own scene's render from another's: an emitter that ``osm_path`` has prepared once is not
   checked again, and outside a driven render an unprepared one raises even while another
   scene is being rendered.
+* :func:`require_driver`: the same error **at load** for every scene loaded through
+  :func:`mi_gems.render.load_scene` (``mi-gems render``, ``validate``, ``bench``; a scene
+  hook registered by ``osm_path``): a shadow-map emitter in a scene whose integrator is not
+  the driver.  Mitsuba 3.9 calls no method of a Python emitter while it loads a scene, so a
+  scene loaded by ``mi.load_file`` / ``mi.load_dict`` directly gets the render-time error.
 """
 from __future__ import annotations
 
 from contextlib import contextmanager
 
 __all__ = ["emitter_base", "nested_emitter", "ShadowMapError", "DRIVER", "is_shadow_map_emitter",
-           "driving"]
+           "driving", "require_driver", "drives_shadow_maps"]
 
 #: the integrator that drives every shadow-map emitter
 DRIVER = "osm_path"
@@ -51,6 +56,31 @@ class ShadowMapError(RuntimeError):
 
 def is_shadow_map_emitter(e) -> bool:
     return bool(getattr(e, "is_shadow_map_emitter", False))
+
+
+def drives_shadow_maps(integrator) -> bool:
+    """Whether ``integrator`` is the driver (its class sets ``drives_shadow_maps``)."""
+    return bool(getattr(integrator, "drives_shadow_maps", False))
+
+
+def _not_driven(plugin: str, emitter_id: str) -> str:
+    name = f" '{emitter_id}'" if emitter_id else ""
+    return (f"{plugin}: emitter{name} needs the {DRIVER} integrator "
+            f"(<integrator type=\"{DRIVER}\">): another integrator would ignore its maps")
+
+
+def require_driver(scene) -> None:
+    """Raise :class:`ShadowMapError` (one line) if ``scene`` holds a shadow-map emitter and
+    its integrator is not the driver (the load-time check; a ``load_scene`` hook)."""
+    if drives_shadow_maps(scene.integrator()):
+        return
+    bad = [e for e in scene.emitters() if is_shadow_map_emitter(e)]
+    if bad:
+        # reported here, once: the refused scene lives on in the traceback, and its
+        # emitters must not make the renders of other scenes raise (the render-time check)
+        for e in bad:
+            e.prepared = True
+        raise ShadowMapError(_not_driven(getattr(bad[0], "PLUGIN", "shadow map"), bad[0].id()))
 
 
 def nested_emitter(plugin: str, values: dict):
@@ -137,10 +167,7 @@ def _make_base():
 
         def check_driven(self):
             if not (self.prepared or _DRIVING["depth"]):
-                name = f" '{self.id()}'" if self.id() else ""
-                raise ShadowMapError(
-                    f"{self.PLUGIN}: emitter{name} needs the {DRIVER} integrator "
-                    f"(<integrator type=\"{DRIVER}\">): another integrator would ignore its maps")
+                raise ShadowMapError(_not_driven(self.PLUGIN, self.id()))
 
         # -- emitter interface -------------------------------------------------------
         def sample_direction(self, it, sample, active=True):

@@ -15,6 +15,8 @@ PATH_SPEC = [
           "never built, shadow rays traced against every shape: the ray-traced reference)",
           choices=("maps", "rays")),
     Param("fibre_self_shadow", bool, False, "let a hair fibre occlude the shadow rays that leave "
-          "it (as ``path`` does); off by default: the fibre BSDF is a far-field model that already "
-          "accounts for the light crossing its own fibre"),
+          "it; off by default: the fibre BSDF is a far-field model that already accounts for the "
+          "light crossing its own fibre.  On the bundled hair scene the two settings differ by "
+          "0.006 % in mean brightness and both match Mitsuba's ``path`` (``python -m "
+          "mi_gems.validation.case_osm anchor``: self_shadow_mean_ratio)"),
 ]
