@@ -61,8 +61,11 @@ def bench_soft_shadows(quick: bool = False) -> dict:
             jobs[(name, "frame", s)] = frame
             jobs[(name, "static", s)] = lambda sc=sc, s=s: render(sc, spp=s, seed=2000 + s)
     images, best = {}, {}
-    for k, fn in jobs.items():                     # warm-up: kernels, first build
-        images[k] = fn()
+    # warm-up (kernels, first build), the shadow-map scenes first: Dr.Jit traces the emitters
+    # of every live scene in each render, and a shadowmap emitter that osm_path has not yet
+    # prepared refuses to be sampled outside osm_path (mi_gems.shadow.emitter)
+    for k in sorted(jobs, key=lambda k: k[0] == "area"):
+        images[k] = jobs[k]()
     for _ in range(repeats):
         for k, fn in jobs.items():
             t0 = time.perf_counter()
