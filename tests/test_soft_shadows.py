@@ -126,7 +126,9 @@ def test_depth_bias_acne_and_peter_panning():
     assert acne(60.0, Bias(), "pcf")["lit_fraction"] == 1.0
     slope = peter_panning(20.0, Bias(0.5, 3.0, receiver_plane=False), "pcf")
     plane = peter_panning(20.0, Bias(), "pcf")
-    assert plane["gap_texels"] < 4.0 < slope["gap_texels"]
+    assert plane["gap"] is not None and plane["gap_texels"] < 4.0
+    # None: the shadow is lost altogether over its exact length (the worst peter-panning)
+    assert slope["gap"] is None or slope["gap_texels"] > 4.0
 
 
 # ------------------------------------------------------------------------- the emitter

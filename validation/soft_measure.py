@@ -93,10 +93,13 @@ def peter_panning(elevation_deg: float, bias, filt: str = "hard", resolution: in
     truth = ~np.array(scene.ray_test(ray))
     dark = np.flatnonzero(v < 0.5)
     foot = -W["thick"] / 2
-    gap = float(foot - xs[dark[0]]) if len(dark) else float("inf")
+    # None: no dark point over the whole exact shadow -- the shadow is lost (not +inf, which
+    # JSON does not have)
+    gap = float(foot - xs[dark[0]]) if len(dark) else None
     texel = float(np.array(dr.rcp(dm.projection.texels_per_unit(
         mi.Float(float(np.linalg.norm(np.asarray(o) - np.array([foot, 0, 0])))), resolution)))[0])
-    return {"elevation_deg": elevation_deg, "gap": gap, "gap_texels": gap / texel,
+    return {"elevation_deg": elevation_deg, "gap": gap,
+            "gap_texels": None if gap is None else gap / texel,
             "exact_shadow_length": L, "truth_dark_at_foot": bool(not truth[0]),
             "lit_in_exact_shadow": float(np.mean(v[~truth] >= 0.5)) if np.any(~truth) else 0.0}
 
@@ -131,7 +134,7 @@ def bias_study(quick: bool) -> dict:
             "note": "lit_fraction: share of a bare plane's points with V >= 0.99 (should be 1: "
                     "1 - it is the acne); gap: distance from a wall's foot to its shadow on the "
                     "plane (world units; the wall is 0.2 high, the map 512 texels), 0 = no "
-                    "peter-panning"}
+                    "peter-panning, None = no shadow at all over its exact length (lost)"}
 
 
 # ------------------------------------------------------------------------- pixel masks
