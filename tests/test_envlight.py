@@ -54,6 +54,34 @@ def test_diffuse_furnace(diffuse):
     assert np.allclose(img[_disk()], 0.5, rtol=2e-3)
 
 
+def test_sh9_and_map_irradiance_differ_and_map_is_closer_to_the_exact_convolution():
+    """Under the sky (not a constant: there both are exact) the two ``diffuse`` modes must
+    render a Lambertian sphere differently -- SH9 rings ~1-2 % around the horizon, the
+    cosine-convolved map is within a fraction of a percent -- against ρ/π E(n) with E the
+    exact cosine convolution of Mitsuba's own ``envmap`` (independent of mi_gems.env) at
+    each pixel's normal."""
+    from mi_gems.env.sky import timbury_env_sky
+    from mi_gems.validation.case_envlight import exact_irradiance
+    N, rho = 32, 0.5
+    bsdf = {"type": "diffuse", "reflectance": {"type": "rgb", "value": rho}}
+    imgs = {d: _render(_scene(bsdf, {"type": "envlight", "diffuse": d, **FAST}, _sky(), size=N,
+                              spp=16)) for d in ("sh9", "map")}
+    sc = _scene(bsdf, {"type": "envlight", **FAST}, _sky(), size=N, spp=1)
+    j, i = np.meshgrid(np.arange(N), np.arange(N), indexing="ij")
+    pos = mi.Point2f(mi.Float(((i.ravel() + 0.5) / N).astype(np.float32)),
+                     mi.Float(((j.ravel() + 0.5) / N).astype(np.float32)))
+    ray, _ = sc.sensors()[0].sample_ray(0.0, 0.5, pos, mi.Point2f(0.5))
+    si = sc.ray_intersect(ray)
+    n = np.array(si.n).T.reshape(N, N, 3)
+    r = np.hypot(*np.meshgrid(np.linspace(-1.05, 1.05, N), np.linspace(-1.05, 1.05, N)))
+    inner = np.array(si.is_valid()).reshape(N, N) & (r < 0.7)
+    exact = rho / math.pi * exact_irradiance(timbury_env_sky(128, sun_ratio=40.0), n[inner], (512, 256))
+    err = {d: float((np.abs(im[inner] - exact) / exact).mean()) for d, im in imgs.items()}
+    assert not np.array_equal(imgs["sh9"], imgs["map"])
+    assert err["map"] < 0.005, err
+    assert err["sh9"] > 3.0 * err["map"], err
+
+
 def test_glass_furnace():
     """Under a constant environment a glass surface passes everything: R + T = 1 (refract
     and thin shell alike)."""

@@ -10,7 +10,9 @@ The case ``envlight`` (``mi-gems validate --case envlight``):
   - ``spheres``: one sphere per material (textured ``diffuse``, ``roughconductor``,
     ``roughplastic``, ``principled``) and GGX α from 0.05 to 1: relMSE* (noise-corrected)
     at view angles below 60° and, apart, 60-85° (grazing, where split-sum is known to fail);
-    target relMSE ≤ 0.01 below 60°; the gold spheres also with Timbury's Phong lobes;
+    target relMSE ≤ 0.01 below 60°; the gold spheres also with Timbury's Phong lobes, the
+    spheres with a diffuse lobe also with the irradiance map (``diffuse=map``) instead of
+    SH9 (the curves' gold sphere has no diffuse lobe: SH9 and map render it identically);
   - ``speed``: the time path tracing needs to reach envlight's relMSE (its measured
     relMSE-against-time curve, same process, warm kernels) over envlight's time; target ≥ 20;
   - ``irradiance``: SH9 and the cosine-convolved map against the exact cosine convolution of
@@ -96,6 +98,13 @@ def _spheres(quick: bool) -> dict:
             v, se = ec.masked_relmse_se(img, ref, masks[k], ref2)
             row[f"relmse_{k}"] = v
             row[f"se_{k}"] = se
+        if name != "roughconductor":          # a diffuse lobe: the irradiance map instead of SH9
+            mp = np.array(mi.render(mi.load_dict(ec.sphere_scene(
+                bsdf, {"type": "envlight", "diffuse": "map"}, size, 16)[0]()), seed=3))
+            for k in ("below_60", "grazing_60_85"):
+                row[f"relmse_{k}_map_irradiance"] = ec.masked_relmse(mp, ref, masks[k], ref2)
+            row["mean_abs_sh9_minus_map_over_mean"] = float(
+                np.abs(img - mp)[masks["below_60"]].mean() / img[masks["below_60"]].mean())
         if name == "roughconductor":          # Timbury's Phong lobes instead of GGX
             ph = np.array(mi.render(mi.load_dict(ec.sphere_scene(
                 bsdf, {"type": "envlight", "lobe": "phong"}, size, 16)[0]()), seed=3))
