@@ -135,6 +135,7 @@ def _ship_window(scene) -> tuple:
 
 def _reflection_extra(ref_full, ref_quick, pts_full, pts_quick):
     def extra(quick: bool) -> dict:
+        import drjit as dr
         from mi_gems import metrics
         from mi_gems.render import load_scene
         from mi_gems.validate import reference_image
@@ -149,12 +150,14 @@ def _reflection_extra(ref_full, ref_quick, pts_full, pts_quick):
                "rows": []}
         for pt in (pts_quick if quick else pts_full):
             sc = pt.job.load()
-            t0 = time.perf_counter()
             ocean = [s for s in sc.shapes() if s.id() == "ocean"][0]
             bsdf = ocean.bsdf()
             maps_ms = None
             if getattr(bsdf, "realtime", False):
-                bsdf.refresh_maps(ocean, force=True)
+                bsdf.refresh_maps(ocean, force=True)        # first: includes compilation
+                t0 = time.perf_counter()
+                bsdf.refresh_maps(ocean, force=True)        # what a moving boat pays
+                dr.sync_thread()
                 maps_ms = 1e3 * (time.perf_counter() - t0)
             img = Render.run_loaded(pt.job, sc)
             out["rows"].append({"family": pt.family, "label": pt.label,
@@ -242,9 +245,12 @@ def horizon_profile(scene) -> dict:
     other = np.array(si.is_valid()).reshape(h, w) & ~hit
     below = np.array(ray.d.z).reshape(h, w) < 0
     r_h = np.argmax(below, axis=0)
-    r_top = np.where(hit.any(axis=0), np.argmax(hit, axis=0), h)
+    # below the horizon another shape (the ship) may hide the sea's edge: not a gap
+    covered = hit | (other & below)
+    r_top = np.where(covered.any(axis=0), np.argmax(covered, axis=0), h)
     d = r_top - r_h
     return {"width": w, "columns_with_spikes": int(np.sum(d < 0)),
+            "columns_hidden_by_other_shapes": int(np.sum((other & below)[r_h, np.arange(w)])),
             "rows_above_horizon_max": int(max(0, -int(d.min()))),
             "columns_with_gaps": int(np.sum(d > 0)), "rows_gap_max": int(max(0, int(d.max()))),
             "holes_below_horizon_px": int(np.sum(below & ~hit & ~other))}
@@ -258,16 +264,20 @@ def horizon_band_normals(scene, rows: int = 8) -> dict:
     carry keeps them near the vertical.  Returns the mean tilt (degrees) and the
     standard deviation across image columns of the per-column mean tilt."""
     import drjit as dr
+    import mitsuba as mi
     from mi_gems.validation.case_ocean import pixel_center_hits
     ray, si, w, h = pixel_center_hits(scene)
     n = si.sh_frame.n
     dr.eval(n)
     nz = np.clip(np.array(n.z).reshape(h, w), -1.0, 1.0)
     tilt = np.degrees(np.arccos(nz))
-    valid = np.array(si.is_valid()).reshape(h, w)
+    ocean = [s for s in scene.shapes() if s.id() == "ocean"][0]
+    valid = np.array(si.is_valid() & (si.shape == mi.ShapePtr(ocean))).reshape(h, w)
     below = np.array(ray.d.z).reshape(h, w) < 0
     r_h = int(np.median(np.argmax(below, axis=0)))
     band = np.where(valid[r_h:r_h + rows], tilt[r_h:r_h + rows], np.nan)
+    seen = np.isfinite(band).any(axis=0)             # columns where the ship hides the band
+    band = band[:, seen]
     col = np.nanmean(band, axis=0)
     return {"band_rows": rows, "mean_tilt_deg": float(np.nanmean(band)),
             "column_tilt_std_deg": float(np.nanstd(col)),
