@@ -210,7 +210,7 @@ def _foam_table(winds, quick):
     fit = np.polyfit(np.log(np.array(winds)[ok]), np.log(W[ok]), 1) if ok.sum() >= 2 else (np.nan,)
     return {"rows": rows, "power_law_exponent_ours": float(fit[0]),
             "power_law_exponent_monahan": 3.41,
-            "calibration": "foam_rate chosen so that the whitecap fraction at 10 m/s is ~1 %"}
+            "calibration": "foam_rate calibrated at 10 m/s only, towards Monahan's ~1 %"}
 
 
 _FOAM_CACHE: dict = {}

@@ -13,9 +13,10 @@ blending), per step of dt seconds::
 clamped to [0, 1].  Crest's defaults are fade = 0.8 /s, rate = 5 /s (5 x strength 1),
 coverage = 0.8, 30 steps per second; ours are the same but for rate = 60 /s (the J of
 45 random-phase waves rarely drops as low as an FFT sea's) and 15 steps per second:
-with them the whitecap fraction (foam > 0.5) of a 10 m/s Pierson-Moskowitz sea is about
-Monahan & O'Muircheartaigh's 1 % (that one wind speed is the calibration; the case
-``ocean_foam`` reports the others).
+with them the whitecap fraction (foam > 0.5) of a 10 m/s Pierson-Moskowitz sea is
+0.70 % (3 seeds x 3 times, 256 m patch), against Monahan & O'Muircheartaigh's 0.99 %
+(that one wind speed is the calibration; the case ``ocean_foam`` reports 4 ... 20 m/s:
+0.15 ... 0.72 x Monahan's, lowest at both ends; `mi-gems validate --case ocean_foam`).
 
 Storage: a ``resolution`` x ``resolution`` texture over a square patch of the sea's
 *base plane* (x0, y0): the Gerstner surface is a Lagrangian description (a water particle
