@@ -113,6 +113,25 @@ def test_declared_boat_floats_at_the_design_waterline(ship):
     assert np.all(b.critical_damping() > 1e3)
 
 
+@pytest.mark.parametrize("heel_deg", [0.0, 25.0])
+def test_submerged_volume_of_the_real_hull_against_ray_columns(ship, heel_deg):
+    # independent of the clipped-mesh integrals: vertical rays through the hull traced by
+    # Mitsuba, inside length of each column below the waterline (bench ship_buoyancy
+    # runs it on a 700 x 2400 grid: 4e-5)
+    from mi_gems.sim.boat import rotation_xyz, submerged
+    from mi_gems.validation.bench_ship import _columns
+    R = rotation_xyz(0.0, math.radians(heel_deg), 0.0)
+    V = ship.hull.vertices @ R.T
+    d = ship.form.draught
+    vol, c = submerged(V, ship.hull.faces, d - V[:, 2])
+    ((L, Mz),), X, Y, cell = _columns(V, ship.hull.faces, [d], 120, 400)
+    vr = L.sum() * cell
+    assert vol == pytest.approx(vr, rel=2e-3)                   # measured 7e-4 at this grid
+    cr = np.array([(L * X).sum(), (L * Y).sum(), Mz.sum()]) * cell / vr
+    assert np.abs(c - cr).max() < 0.015                          # metres (measured 0.004)
+    assert (c[0] > 0.2 * ship.form.beam) == (heel_deg > 0)     # moved to the low side
+
+
 def test_bad_hull_form_raises():
     from mi_gems.params import ParamError
     with pytest.raises(ParamError, match="draught"):
