@@ -13,7 +13,8 @@ figures (issue 17: "its buoyancy computed from the hull's actual submerged volum
   m g GM); against the free, undamped oscillations of :class:`mi_gems.sim.boat.Boat` at
   the ship's declared parameters (``Ship.boat_params``).  Heave and pitch of this hull
   are coupled (its centre of flotation is not below the centre of mass, and the two
-  periods are close), which moves each by ~1 %; roll is uncoupled.
+  periods are close), which moves each by ~1 %; roll is uncoupled.  ``linear_periods``:
+  the uncoupled and coupled periods of the linearised boat (its own stiffness matrix).
 * The ship dropped 1 m above its rest height settles at the design draught.
 """
 from __future__ import annotations
@@ -70,6 +71,26 @@ def _period(series, dt):
     zc = np.nonzero((s[:-1] < 0) & (s[1:] >= 0))[0]
     tz = zc + (-s[zc]) / (s[zc + 1] - s[zc])
     return float(np.diff(tz).mean() * dt)
+
+
+def linear_periods(boat) -> dict:
+    """Periods of the boat's linearised heave / pitch / roll about its calm rest state:
+    the 3x3 stiffness K = -dF/dq of :meth:`Boat.forces` (central differences), uncoupled
+    2 pi sqrt(M_ii / K_ii) and coupled (eigenvalues of M^-1 K)."""
+    q0 = np.array([boat.equilibrium_draught_z(), 0.0, 0.0])
+    e = np.array([1e-3, 1e-4, 1e-4])
+    K = np.zeros((3, 3))
+    for j in range(3):
+        dq = np.zeros(3)
+        dq[j] = e[j]
+        fp = boat.forces(0.0, q0[0] + dq[0], q0[1:] + dq[1:])[:3]
+        fm = boat.forces(0.0, q0[0] - dq[0], q0[1:] - dq[1:])[:3]
+        K[:, j] = -(np.array(fp) - np.array(fm)) / (2 * e[j])
+    M = np.diag([boat.p.mass, *boat.p.inertia])
+    w2 = np.sort(np.linalg.eigvals(np.linalg.solve(M, K)).real)
+    return {"uncoupled_heave_pitch_roll_s": [2 * math.pi * math.sqrt(M[i, i] / K[i, i])
+                                              for i in range(3)],
+            "coupled_s": sorted((2 * math.pi / np.sqrt(w2)).tolist())}
 
 
 @benchmark("ship_buoyancy")
@@ -144,6 +165,7 @@ def bench_ship_buoyancy(quick: bool = False) -> dict:
         out[f"period_{kind}"] = {"boat_s": Ts, "hydrostatic_s": hydro[kind],
                                  "rel_diff": Ts / hydro[kind] - 1}
     b = Boat(hull, flat_surface(0.0), params(), z=KG - d0 + 1.0)
+    out["linear_periods"] = linear_periods(b)
     for _ in range(900):
         b.step(1 / 30)
     out.update(settled_draught_m=-b.keel_depth(), settled_angles_deg=np.degrees(b.angles).tolist())
