@@ -179,10 +179,24 @@ def test_mixed_radii_in_one_shape_are_refused(tmp_path):
 # ---------------------------------------------------------------------------------------
 def test_catenary_against_the_reference_sag():
     from mi_gems.ship.rigging import catenary
-    from mi_gems.sim.reference import catenary_sag
+    from mi_gems.sim.reference import catenary_sag, chain_equilibrium
     for span, slack in ((10.0, 0.01), (25.0, 0.002), (3.0, 0.1)):
         p = catenary([[0, 0, 5]], [[span, 0, 5]], slack, 401)[0]
         assert 5 - p[:, 2].min() == pytest.approx(catenary_sag(span, span * (1 + slack)), rel=1e-4)
+    # independent of the closed form: the exact equilibrium of a discrete chain of 400
+    # equal links (its catenary limit; measured 3e-6 at 400 links, 8e-7 at 800), level
+    # and inclined (largest drop below the chord)
+    for a, b, slack in (([0, 0, 5], [10, 0, 5], 0.01), ([0, 0, 0], [6, 8, -7], 0.004),
+                        ([0, 0, 0], [3, 0, 0], 0.1)):
+        a, b = np.array(a, float), np.array(b, float)
+        L = (1 + slack) * np.linalg.norm(b - a)
+        chain = np.asarray(chain_equilibrium(a, b, np.full(400, L / 400)))
+        p = catenary([a], [b], slack, 2001)[0]
+
+        def drop(q):
+            t = (q[:, :2] - a[:2]) @ (b - a)[:2] / ((b - a)[:2] @ (b - a)[:2])
+            return (a[2] + t * (b - a)[2] - q[:, 2]).max()
+        assert drop(p) == pytest.approx(drop(chain), rel=2e-5)
     # inclined, any azimuth: ends exact, length (1 + slack) |b - a|
     a = np.array([[1.0, 2.0, 20.0], [0, 0, 0], [5, 5, 5]])
     b = np.array([[4.0, -3.0, 3.0], [0.0, 0.0, 9.0], [6, 5, 5]])
