@@ -67,6 +67,16 @@ the last tessellation.
    - the camera the screen error is measured for: ``<ref id="camera" name="sensor"/>``
      (required with mode='adaptive').
 
+ * - pose
+   - |string|
+   - a ``*.anim.json`` whose ``skinning`` track for this shape's id poses the control mesh
+     when the scene loads (the still of an animated scene); the control mesh as read stays
+     the rest pose that ``mi-gems animate`` skins (Default: '').
+
+ * - pose_time
+   - |float|
+   - time (s) of the pose taken from ``pose`` (Default: 0).
+
  * - to_world
    - |transform|
    - placement of the control points (Default: identity).
@@ -160,6 +170,32 @@ def _control_mesh(p, props) -> ControlMesh:
     return ControlMesh(V, sizes, flat, uv, creases)
 
 
+def _posed(p, shape_id: str, rest: np.ndarray) -> np.ndarray:
+    """The control points posed by the skinning track of ``p['pose']`` at ``pose_time``."""
+    import json
+    from mi_gems.anim.track import SkinningTrack
+    path = str(mi.file_resolver().resolve(p["pose"]))
+    try:
+        with open(path) as f:
+            decl = json.load(f)
+    except (OSError, ValueError) as e:
+        raise ParamError("catmullclark", "pose", f"= {p['pose']!r}: {e}") from None
+    sims = [d for d in decl.get("simulations", []) if isinstance(d, dict)
+            and d.get("type") == "skinning" and d.get("shape", "arm") == (shape_id or "arm")]
+    if not sims:
+        raise ParamError("catmullclark", "pose", f"= {p['pose']!r} has no skinning simulation "
+                         f"for shape '{shape_id}'")
+    key = f"{sims[0].get('shape', 'arm')}.control_points"
+    try:
+        track = SkinningTrack(sims[0], {key: rest.reshape(-1)})
+        pts = track.points(p["pose_time"])
+    except (ValueError, KeyError, TypeError) as e:
+        raise ParamError("catmullclark", "pose", f"= {p['pose']!r}: {e}") from None
+    if not np.all(np.isfinite(pts)):
+        raise ParamError("catmullclark", "pose", "gives NaN or infinite control points")
+    return pts
+
+
 class CatmullClark(mi.Mesh):
     def __init__(self, props: mi.Properties):
         p = parse_props("catmullclark", props, SPEC, allow_objects=True,
@@ -186,6 +222,9 @@ class CatmullClark(mi.Mesh):
             pts = pts @ m[:3, :3].T + m[:3, 3]
         if not np.all(np.isfinite(pts)):
             raise ParamError("catmullclark", "vertices", "hold NaN or infinite coordinates")
+        self.rest_points = pts
+        if p["pose"]:
+            pts = _posed(p, props.id(), pts)
         try:
             self.surface = Surface(pts.shape[0], cm.face_sizes, cm.face_verts,
                                    creases=cm.creases, face_uvs=cm.face_uvs,

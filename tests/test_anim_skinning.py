@@ -76,7 +76,15 @@ def test_skinning_track_drives_the_arm():
     sc = load_scene("timbury_arm.xml", size=(32, 24), spp=1)
     seq = Sequence(sc, load_declaration("scenes_xml/timbury_arm.xml"), fps=4)
     arm = [s for s in sc.shapes() if s.id() == "arm"][0]
-    rest = np.array(seq.params["arm.control_points"]).reshape(-1, 3)
+    # the still is posed by the same track at pose_time; the sequence skins the rest pose
+    rest = np.asarray(arm.rest_points)
+    loaded = np.array(seq.params["arm.control_points"]).reshape(-1, 3)
+    from mi_gems.anim.track import SkinningTrack
+    track = [t for t in seq.tracks if isinstance(t, SkinningTrack)][0]
+    assert np.array_equal(track.rest, rest)
+    assert np.abs(loaded - track.points(0.5)).max() < 1e-5         # pose_time = 0.5 (the XML)
+    hand0 = rest[:, 0] > 0.6
+    assert loaded[hand0, 2].mean() > rest[hand0, 2].mean() + 0.05  # posed at load, not straight
     seq.advance_to(2)
     seq.apply()
     P = np.array(seq.params["arm.control_points"]).reshape(-1, 3)
@@ -86,3 +94,14 @@ def test_skinning_track_drives_the_arm():
     shoulder = rest[:, 0] < 0.05
     assert np.abs(P[shoulder] - rest[shoulder]).max() < 0.03
     assert arm.face_count() == arm.last_stats["triangles"]
+
+
+def test_pose_parameter_errors_name_the_plugin():
+    import mitsuba as mi
+    from mi_gems.geometry.models import arm
+    m = arm()
+    d = {"type": "catmullclark", "mode": "uniform", "level": 1, "pose": "no_such.anim.json",
+         "vertices": mi.TensorXf(m.points.astype(np.float32)),
+         "faces": mi.TensorXf(m.face_verts.reshape(-1, 4).astype(np.float32))}
+    with pytest.raises(Exception, match="catmullclark.*pose"):
+        mi.load_dict(d)

@@ -13,7 +13,8 @@ Declaration (one entry of ``"simulations"``)::
                        "offset": [dx, dy, dz],
                        "weight": {"bone": "fore", "per_deg": 0.01}}]}
 
-The shape's control points as loaded are the rest pose (world space).  Each frame the
+The shape's control points as loaded are the rest pose (world space; a shape posed at load
+by its ``pose`` parameter keeps the rest pose it read, and that one is used).  Each frame the
 blend shapes are added (``rest + sum_k w_k(t) delta_k``, linear in the weights), the
 result is skinned, and the shape's ``control_points`` are set; the shape re-tessellates
 for its camera when the sequence updates the scene.  A blend-shape target is a smooth
@@ -57,6 +58,10 @@ class SkinningTrack:
             raise ValueError(f"scene has no catmullclark shape with id '{self.shape}'")
         self.key = key
         self.rest = np.array(params[key], np.float64).reshape(-1, 3)
+        # a shape posed at load (its 'pose' parameter) keeps its rest pose aside
+        for sh in (scene.shapes() if scene is not None else []):
+            if sh.id() == self.shape and getattr(sh, "rest_points", None) is not None:
+                self.rest = np.asarray(sh.rest_points, np.float64).reshape(-1, 3)
         self.method = d.get("method", "dqs")
         if self.method not in ("dqs", "lbs"):
             raise ValueError(f"method {self.method!r} is not 'dqs' or 'lbs'")

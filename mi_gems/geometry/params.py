@@ -19,4 +19,8 @@ SPEC = [
     Param("crease", float, 0.0, "sharpness given to every edge listed in 'creases' when "
           "that tensor has two columns", range=(0.0, 10.0)),
     Param("flip_normals", bool, False, "reverse the faces' orientation"),
+    Param("pose", str, "", "a *.anim.json whose skinning track for this shape's id poses the "
+          "control mesh when the scene loads (the still of an animated scene); the control "
+          "mesh as read stays the rest pose of mi-gems animate"),
+    Param("pose_time", float, 0.0, "time (s) of the pose taken from 'pose'", range=(-1e6, 1e6)),
 ]
