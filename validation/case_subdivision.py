@@ -119,7 +119,7 @@ def _uniform_meeting(s, fr, cam, ref, ref_level, tol=1.0):
     reference), and its triangle count."""
     from mi_gems.geometry.tessellate import tessellate
     from mi_gems.geometry import measure as ms
-    for L in range(0, s.depth + s.base_level):
+    for L in range(0, s.depth + s.base_level + 1):
         U = tessellate(s, fr, cam, mode="uniform", level=L)
         if ms.edge_errors(U, ref, ref_level, cam).max() <= tol:
             return L, int(U.triangles.shape[0])
@@ -132,7 +132,9 @@ def geometry_figures(tols=TOLS, levels=LEVELS, ref_level=GEOM_REF_LEVEL, size=GE
     the comparison is not bounded by level 0 as it is at 240x168, where uniform level 1
     already meets 1 px and no mesh can have fewer than 1/4 of its triangles), and the
     adaptive/uniform triangle ratio at 1 px over a sweep of widths (the uniform level that
-    meets 1 px jumps by powers of two, so the ratio swings with the resolution)."""
+    meets 1 px jumps by powers of two, so the ratio swings with the resolution).  The
+    patch trees are isolated to ``ref_level - 2`` levels: the verification (and the
+    per-cell diagonal choice) needs the midpoints one level below the deepest triangles."""
     from mi_gems.geometry.surface import Surface
     from mi_gems.geometry.tessellate import tessellate
     from mi_gems.geometry.reference import uniform_limit_grid
@@ -191,5 +193,5 @@ def cases():
                  quick_points=_points((1.0,), (2,)), hdr=True,
                  extra=lambda quick: geometry_figures((1.0,) if quick else TOLS,
                                                       (2,) if quick else LEVELS,
-                                                      4 if quick else GEOM_REF_LEVEL,
+                                                      5 if quick else GEOM_REF_LEVEL,
                                                       sweep=(480,) if quick else SWEEP))]
