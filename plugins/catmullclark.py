@@ -110,6 +110,7 @@ import numpy as np
 import drjit as dr
 import mitsuba as mi
 
+from mi_gems.jitutil import to_jit
 from mi_gems.params import ParamError, parse_props
 from mi_gems.registry import register_plugin
 from mi_gems.geometry.params import SPEC
@@ -269,11 +270,13 @@ class CatmullClark(mi.Mesh):
             tri = tri[:, ::-1]
             nrm = -nrm
         t1 = time.perf_counter()
-        self._params["vertex_positions"] = mi.Float(np.ascontiguousarray(T.positions, np.float32).reshape(-1))
-        self._params["vertex_normals"] = mi.Float(np.ascontiguousarray(nrm, np.float32).reshape(-1))
+        # Aligned uploads: Dr.Jit compiles another kernel variant for unaligned host buffers,
+        # so numpy's random alignment would recompile at random frames (mi_gems.jitutil).
+        self._params["vertex_positions"] = to_jit(T.positions, mi.Float)
+        self._params["vertex_normals"] = to_jit(nrm, mi.Float)
         if self.has_uv:
-            self._params["vertex_texcoords"] = mi.Float(np.ascontiguousarray(T.uvs, np.float32).reshape(-1))
-        self._params["faces"] = mi.UInt32(np.ascontiguousarray(tri, np.uint32).reshape(-1))
+            self._params["vertex_texcoords"] = to_jit(T.uvs, mi.Float)
+        self._params["faces"] = to_jit(tri, mi.UInt32)
         self._params.update()
         self.tessellation = T
         self.last_stats = dict(T.stats, tessellate_s=t1 - t0, upload_s=time.perf_counter() - t1,
