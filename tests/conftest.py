@@ -1,3 +1,4 @@
+import gc
 import os
 import sys
 
@@ -22,6 +23,13 @@ def _llvm_variant():
     if mi.variant() != "llvm_ad_rgb":
         mi_gems.set_variant("llvm_ad_rgb")
     yield
+    # Free the scenes a test dropped before the next one renders. Mitsuba's Python plugins
+    # sit in reference cycles, so a dropped scene lives until the garbage collector runs, and
+    # Dr.Jit traces the emitters/BSDFs of every live scene into each render's virtual calls:
+    # without this, which stale instances a kernel contains depends on GC timing. With Dr.Jit
+    # 1.5 one such mix of instances made the LLVM backend emit a callable twice ("invalid
+    # redefinition of function", an abort) in about one full run in three.
+    gc.collect()
 
 
 @pytest.fixture
