@@ -232,6 +232,24 @@ def _is_object(v) -> bool:
         return False
 
 
+def mesh_children(props, exclude=()):
+    """Split a Python ``mi.Mesh`` plugin's nested objects: ``(base, sensor)`` where ``base`` is
+    the ``mi.Properties`` the base class takes (the shape's id and every nested BSDF, medium or
+    emitter; not textures, not the keys in ``exclude``) and ``sensor`` the nested camera or
+    ``None``."""
+    import mitsuba as mi
+    sensor = None
+    base = mi.Properties()
+    base.set_id(props.id())
+    for key in props.keys():
+        v = props[key]
+        if isinstance(v, mi.Sensor):
+            sensor = v
+        elif isinstance(v, mi.Object) and not isinstance(v, mi.Texture) and key not in exclude:
+            base[key] = v
+    return base, sensor
+
+
 def param_table(spec: Sequence[Param]) -> str:
     """The rst ``pluginparameters`` table for a docstring (name, type, default, meaning)."""
     lines = [".. pluginparameters::", ""]

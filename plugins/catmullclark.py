@@ -111,7 +111,7 @@ import drjit as dr
 import mitsuba as mi
 
 from mi_gems.jitutil import to_jit
-from mi_gems.params import ParamError, parse_props
+from mi_gems.params import ParamError, mesh_children, parse_props
 from mi_gems.registry import register_plugin
 from mi_gems.geometry.params import SPEC
 from mi_gems.geometry.meshfile import MeshFileError, read_control_mesh
@@ -202,15 +202,7 @@ class CatmullClark(mi.Mesh):
         p = parse_props("catmullclark", props, SPEC, allow_objects=True,
                         extra_ok=lambda k: k == "to_world" or k in _ARRAYS)
         self.p = p
-        sensor = None
-        base = mi.Properties()
-        base.set_id(props.id())
-        for key in props.keys():
-            v = props[key]
-            if isinstance(v, mi.Sensor):
-                sensor = v
-            elif isinstance(v, mi.Object) and not isinstance(v, mi.Texture) and key not in _ARRAYS:
-                base[key] = v
+        base, sensor = mesh_children(props, exclude=_ARRAYS)
         if p["mode"] == "adaptive" and sensor is None:
             raise ParamError("catmullclark", "sensor", "is required with mode='adaptive': "
                              "<ref id=\"camera\" name=\"sensor\"/>")

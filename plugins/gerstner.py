@@ -206,7 +206,7 @@ import drjit as dr
 import mitsuba as mi
 
 from mi_gems.jitutil import to_jit
-from mi_gems.params import ParamError, parse_props
+from mi_gems.params import ParamError, mesh_children, parse_props
 from mi_gems.registry import register_plugin
 from mi_gems.ocean import waves as W
 from mi_gems.ocean import grid as Gd
@@ -243,17 +243,8 @@ class Gerstner(mi.Mesh):
         self.to_world_matrix = m
         n = int(p["resolution"])
         self.n = n
-        sensor, bsdf = None, None
-        base = mi.Properties()
-        base.set_id(props.id())
-        for key in props.keys():
-            v = props[key]
-            if isinstance(v, mi.Sensor):
-                sensor = v
-            elif isinstance(v, mi.Object) and not isinstance(v, mi.Texture):
-                base[key] = v                # bsdf, media, emitter: the base Shape takes them
-                if isinstance(v, mi.BSDF):
-                    bsdf = v
+        base, sensor = mesh_children(props)      # bsdf, media, emitter: the base Shape takes them
+        bsdf = next((props[k] for k in props.keys() if isinstance(props[k], mi.BSDF)), None)
         if p["tessellation"] == "projected" and sensor is None:
             raise ParamError("gerstner", "tessellation", "= 'projected' needs the camera as a "
                              "child: <ref id=\"...\" name=\"sensor\"/>")

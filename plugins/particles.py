@@ -78,7 +78,7 @@ import mitsuba as mi
 from mi_gems.fx import sprites as S
 from mi_gems.fx.specs import particles_spec
 from mi_gems.jitutil import to_jit
-from mi_gems.params import ParamError, parse_props
+from mi_gems.params import ParamError, mesh_children, parse_props
 from mi_gems.registry import register_plugin
 import mi_gems.fx.track  # noqa: F401  (registers the "battle" and "keel_spray" kinds of *.anim.json)
 
@@ -90,15 +90,7 @@ class Particles(mi.Mesh):
     def __init__(self, props: mi.Properties):
         p = parse_props("particles", props, SPEC, allow_objects=True)
         self.p = p
-        sensor = None
-        base = mi.Properties()
-        base.set_id(props.id())
-        for key in props.keys():
-            v = props[key]
-            if isinstance(v, mi.Sensor):
-                sensor = v
-            elif isinstance(v, mi.Object) and not isinstance(v, mi.Texture):
-                base[key] = v
+        base, sensor = mesh_children(props)
         n = self.n = p["capacity"]
         self.sprites = p["kind"] == "sprites"
         if self.sprites and sensor is None:
