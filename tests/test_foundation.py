@@ -266,3 +266,27 @@ def test_every_bundled_scene_renders(path):
     img = render(load_scene(str(path), size=(12, 8), spp=2))
     assert img.shape[:2] == (8, 12)
     assert np.all(np.isfinite(img)) and img[..., :3].mean() > 1e-3
+
+
+def test_readme_layout_table_names_every_subpackage():
+    """The README's layout table matches the tree: every subpackage of mi_gems is named in it,
+    and every `mi_gems/...` path it names exists."""
+    import pathlib
+    import re
+    root = pathlib.Path(__file__).resolve().parents[1]
+    readme = (root / "README.md").read_text(encoding="utf-8")
+    table = readme[readme.index("## Layout"):readme.index("## ", readme.index("## Layout") + 3)]
+    rows = [ln.split("|")[1] for ln in table.splitlines() if ln.startswith("| `")]
+    named = set()
+    for cell in rows:
+        parts = re.findall(r"`([^`]+)`", cell)
+        # `mi_gems/hair/`, `post/`: the names after the first are relative to its folder
+        base = "mi_gems/" if parts and parts[0].startswith("mi_gems/") else ""
+        for part in parts:
+            path = part if part.startswith("mi_gems/") or not base else base + part
+            named.add(path.rstrip("/"))
+    subpackages = {f"mi_gems/{p.name}" for p in (root / "mi_gems").iterdir()
+                   if p.is_dir() and (p / "__init__.py").exists()}
+    assert subpackages <= named, sorted(subpackages - named)
+    missing = [n for n in named if not (root / n).exists()]
+    assert not missing, missing
