@@ -93,6 +93,7 @@ class Particles(mi.Mesh):
         base, sensor = mesh_children(props)
         n = self.n = p["capacity"]
         self.sprites = p["kind"] == "sprites"
+        self.particle_sprites = self.sprites       # drawn by the spritepass integrator
         if self.sprites and sensor is None:
             raise ParamError("particles", "sensor", "is required for kind='sprites' "
                              "(the camera the sprites face): <ref id=\"camera\" name=\"sensor\"/>")

@@ -9,10 +9,9 @@
          `battle` and `keel_spray` kinds of clear_sailing_battle.anim.json (mi_gems.fx):
              mi-gems animate scenes_xml/clear_sailing_battle.xml --frames 72 --out out/battle
          A single render shows the scene as loaded (no particles, the balls hidden).
-         Sprites are `mask` BSDFs: volpath (not path) passes through their transparent part
-         without spending a bounce and lets shadow rays through them by their opacity
-         (path would count every sprite crossed as a bounce and stop shadow rays at the
-         first sprite's quad). -->
+         Sprites are `mask` BSDFs, blended by the `spritepass` integrator below; with
+         -D sprites=false volpath (not path) path-traces them, passing through their
+         transparent part without spending a bounce. -->
     <default name="spp" value="16"/>
     <default name="width" value="320"/>
     <default name="height" value="180"/>
@@ -27,9 +26,22 @@
     <default name="sun_scale" value="1"/>
     <default name="max_depth" value="8"/>
     <default name="smoke_underside" value="0.55"/>
+    <default name="smoke_octaves" value="4"/>
+    <default name="sprites" value="true"/>
 
-    <integrator type="volpath">
-        <integer name="max_depth" value="$max_depth"/>
+    <!-- the sprites (splash, spray, smoke) are drawn as in the talk: lit once per particle
+         and alpha-blended over the frame (`spritepass`, mi_gems.fx.composite); volpath
+         renders everything else.  -D sprites=false path-traces the sprites as `mask`
+         surfaces instead (slow and grainy: every path and shadow ray crosses them).
+         Four octaves of multiple scattering with the darker underside: the pair that came
+         closest to the smoke as a path-traced volume (mi-gems validate -case fx_smoke). -->
+    <integrator type="spritepass">
+        <boolean name="enabled" value="$sprites"/>
+        <integer name="octaves" value="$smoke_octaves"/>
+        <integer name="light_samples" value="64"/>
+        <integrator type="volpath">
+            <integer name="max_depth" value="$max_depth"/>
+        </integrator>
     </integrator>
 
     <sensor type="perspective" id="camera">

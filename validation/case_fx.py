@@ -10,8 +10,13 @@ from above and a uniform sky.
   ``volpath`` (albedo ``ALBEDO``, isotropic phase): self-shadowing, multiple scattering
   and the darker underside come from the light transport.  The sprites share none of
   this code: they are quads of the ``particles`` shape with the ``sprite`` texture.
+* ``composite``: the talk's way, the scene's sprites (pattern ``smoke``, the darker
+  underside 0.55, four octaves of multiple scattering) lit once per particle and
+  alpha-blended over the frame by the ``spritepass`` integrator (x: its camera rays per
+  pixel); ``composite_flat``: the same without the underside, two octaves;
 * ``sprites``: the scene's smoke sprites (pattern ``smoke``, the talk's darker underside
-  ``underside`` = 0.55, a ``sail``-like diffuse reflection + transmission BSDF) over spp;
+  ``underside`` = 0.55, a ``sail``-like diffuse reflection + transmission BSDF)
+  path-traced by volpath as ``mask`` surfaces, over spp;
   ``sprites_flat``: the same without the underside trick (underside 0); ``puff``: the
   plain Gaussian pattern (no billows); ``volume``: the reference's own estimator at low
   spp (what the error of the sprites costs against the truth, for time).
@@ -23,7 +28,9 @@ from above and a uniform sky.
   Sprites with pattern ``puff`` carry that optical depth per puff (their transparencies
   multiply), so their error is noise (the ``mask``'s stochastic pass-through), the
   perspective and the tapered rim; ``smoke`` moves the depth around inside each puff
-  (billows, the same optical mass); ``volume`` is the grid reference of ``fx_smoke``.
+  (billows, the same optical mass); ``volume`` is the grid reference of ``fx_smoke``;
+  ``composite`` the ``puff`` sprites blended by ``spritepass`` (no stochastic
+  pass-through: what is left is the rim, the perspective and the antialiasing).
 """
 from __future__ import annotations
 
@@ -113,9 +120,12 @@ def volume_dict(width, height, spp, lit=True, grid=GRID, max_depth=32) -> dict:
 
 
 def sprites_dict(width, height, spp, lit=True, pattern="smoke", underside=0.55,
-                 max_depth=32) -> dict:
+                 max_depth=32, octaves=None) -> dict:
     """The approximation: the scene's smoke sprites (``particles`` + ``sprite``); load it
-    with :func:`load_sprites` (the particles are set through ``mi.traverse``)."""
+    with :func:`load_sprites` (the particles are set through ``mi.traverse``).  With
+    ``octaves`` (an int) the sprites are blended by the ``spritepass`` integrator with
+    that many octaves of multiple scattering (``spp`` camera rays per pixel); without,
+    volpath path-traces them as ``mask`` surfaces."""
     P, s, C, _ = puffs()
     n = len(P)
     if lit:
@@ -126,7 +136,11 @@ def sprites_dict(width, height, spp, lit=True, pattern="smoke", underside=0.55,
                             "transmittance": [0.3, 0.3, 0.29]}}
     else:
         shade = {"type": "diffuse", "reflectance": 0.0}
-    d = {"type": "scene", "integrator": {"type": "volpath", "max_depth": max_depth},
+    integrator = {"type": "volpath", "max_depth": max_depth}
+    if octaves is not None:
+        integrator = {"type": "spritepass", "octaves": int(octaves), "light_samples": 64,
+                      "nested": integrator}
+    d = {"type": "scene", "integrator": integrator,
          "camera": _camera(P, width, height, spp),
          "smoke": {"type": "particles", "capacity": n, "sensor": {"type": "ref", "id": "camera"},
                    "bsdf": {"type": "mask",
@@ -215,6 +229,11 @@ def cases():
                           job=SpriteJob(sz, s, **kw)) for s in spps]
         out += [Point(family="volume", label=f"volume {s} spp", x={"spp": s},
                       job=_volume(sz, s)) for s in spps[:2]]
+        # the talk's way: lit once per particle, blended over the frame (spritepass)
+        for fam, kw in (("composite", {"octaves": 4}),
+                        ("composite_flat", {"underside": 0.0, "octaves": 2})):
+            out += [Point(family=fam, label=f"{fam} {s} spp", x={"spp": s},
+                          job=SpriteJob(sz, s, **kw)) for s in (1,) + tuple(spps)]
         return out
 
     def cover_points(sz, spps):
@@ -222,12 +241,16 @@ def cases():
                       job=SpriteJob(sz, s, lit=False, pattern=pat))
                 for fam, pat in (("puff", "puff"), ("smoke", "smoke")) for s in spps] + [
                 Point(family="volume", label=f"volume {s} spp", x={"spp": s},
-                      job=_volume(sz, s, lit=False)) for s in spps]
+                      job=_volume(sz, s, lit=False)) for s in spps] + [
+                Point(family="composite", label=f"composite puff {s} spp", x={"spp": s},
+                      job=SpriteJob(sz, s, lit=False, pattern="puff", octaves=1))
+                for s in (1,) + tuple(spps)]
 
     return [
         Case(name="fx_smoke",
              description="Powder smoke of one shot as the talk's sprites (particles + sprite "
-                         "texture, darker underside) vs the same Gaussian puffs as a "
+                         "texture, darker underside; blended by spritepass, or path-traced "
+                         "as mask surfaces) vs the same Gaussian puffs as a "
                          "heterogeneous volume rendered by volpath (albedo 0.9, sun from above "
                          "and sky); reference 1024 spp (quick: 128).",
              reference=_volume(size, 1024), quick_reference=_volume(qsize, 128),
@@ -235,7 +258,8 @@ def cases():
              x_axis="time"),
         Case(name="fx_smoke_opacity",
              description="Coverage of the smoke: black puffs on a white sky (image = "
-                         "transmittance); sprites (Gaussian 'puff', billowed 'smoke') vs the "
+                         "transmittance); sprites (Gaussian 'puff', billowed 'smoke'; "
+                         "path-traced, or 'puff' blended by spritepass) vs the "
                          "absorbing grid volume; reference: the exact transmittance of the "
                          "Gaussians (line integrals, 16 rays per pixel).",
              reference=_exact(size), quick_reference=_exact(qsize),

@@ -15,7 +15,9 @@ underneath, and debris as many small tumbling triangles.  Here:
 * :mod:`~mi_gems.fx.sprites` -- camera-facing quads and tumbling triangles as one mesh
   each, and the sprite patterns (droplets, smoke) of the ``sprite`` texture;
 * :mod:`~mi_gems.fx.volume` -- the smoke as a heterogeneous volume (the reference);
+* :mod:`~mi_gems.fx.composite` -- the sprite pass: sprites lit once per particle and
+  alpha-blended over the path-traced frame (the talk's way of drawing them);
 * :mod:`~mi_gems.fx.track` -- the ``battle`` and ``keel_spray`` kinds of ``*.anim.json``.
 
-Plugins: the ``particles`` shape and the ``sprite`` texture.
+Plugins: the ``particles`` shape, the ``sprite`` texture and the ``spritepass`` integrator.
 """

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from ..params import Param
 
-__all__ = ["particles_spec", "sprite_spec"]
+__all__ = ["particles_spec", "sprite_spec", "spritepass_spec"]
 
 
 def particles_spec():
@@ -43,4 +43,26 @@ def sprite_spec():
               range=(0.0, 1e6)),
         Param("underside", float, 0.0, "shade: how much darker the bottom edge is (0: none, "
               "1: black)", range=(0.0, 1.0)),
+    ]
+
+
+def spritepass_spec():
+    return [
+        Param("enabled", bool, True, "blend the sprites over the nested render; false renders "
+              "the scene as it is (the sprites path-traced by the nested integrator)"),
+        Param("spp", int, 0, "camera rays per pixel of the blending pass (0: the render's "
+              "samples per pixel)", range=(0, 65536)),
+        Param("light_samples", int, 64, "emitter samples per particle of its light (the "
+              "sprites' lighting, shadowed through the other sprites)", range=(1, 65536)),
+        Param("max_layers", int, 128, "sprites (and phone-wire ropes) a camera or shadow ray "
+              "crosses at most", range=(1, 4096)),
+        Param("g", float, 0.0, "Henyey-Greenstein asymmetry of the sprites' scattering (0: "
+              "isotropic; > 0: forward, backlit smoke glows)", range=(-0.95, 0.95)),
+        Param("octaves", int, 2, "multiple scattering as Wrenninge's octaves: the light sums "
+              "n = 0 .. octaves-1 terms r^n int L exp(-r^n tau) p_{r^n g}; 1 is single "
+              "scattering", range=(1, 8)),
+        Param("octave_ratio", float, 0.5, "r of the octaves (0.5: Wrenninge 2013, "
+              "Hillaire 2016)", range=(0.01, 1.0)),
+        Param("shapes", str, "", "ids of the particles shapes to blend, comma separated "
+              "(empty: every particles shape of kind 'sprites')"),
     ]
