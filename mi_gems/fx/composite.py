@@ -173,7 +173,7 @@ def particle_radiance(scene, sprites: SpriteSet, samples: int = 64, seed: int = 
     out = np.zeros((sprites.total, 3), np.float32)
     n, m = len(slots), max(int(samples), 2)    # (never a width-1 kernel)
     if n == 0:
-        return _points(out)
+        return mi.Color3f(*(mi.Float(np.zeros(sprites.total, np.float32)) for _ in range(3)))
     idx = dr.arange(mi.UInt32, n * m)
     j = idx // m
     centre = dr.gather(mi.Point3f, _points(P), j)
