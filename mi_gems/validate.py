@@ -209,8 +209,10 @@ def discover_cases(names: Sequence[str] | None = None) -> tuple[list[Case], dict
         unknown = [n for n in names if n not in known]
         if unknown:
             from .errors import UserError
+            broken = "; ".join(f"{m} failed to load ({e})" for m, e in sorted(errors.items()))
             raise UserError(f"unknown validation case(s) {', '.join(unknown)}; "
-                            f"available: {', '.join(sorted(known)) or 'none'}")
+                            f"available: {', '.join(sorted(known)) or 'none'}"
+                            + (f"; {broken}" if broken else ""))
         cases = [c for c in cases if c.name in names]
     return cases, errors
 

@@ -12,7 +12,7 @@
 
          upwelling, exponent: calibrated against the reference's water medium on
          calibration views apart from the views the validation reports on
-         (validation/case_ocean.py; `mi-gems validate --case ocean_calibration`).
+         (validation/case_ocean.py, the ocean_calibration validation cases).
          World frame: z up, metres.  Switches (-D): fog=false, reflection=traced (path-trace
          the reflections), foam=false, wind_speed, wind_direction, seed, time, tessellation,
          resolution, fresnel, exponent, upwelling, sun_scale=0 (sky only), sun_x/y/z (the

@@ -7,12 +7,12 @@
          rigging blocks are copied from clear_sailing.xml (owned by the sea and ship
          engineers; keep them in step).  The effects are `particles` meshes driven by the
          `battle` and `keel_spray` kinds of clear_sailing_battle.anim.json (mi_gems.fx):
-             mi-gems animate scenes_xml/clear_sailing_battle.xml --frames 72 --out out/battle
+             mi-gems animate scenes_xml/clear_sailing_battle.xml (the README gives the options)
          A single render shows the scene as loaded (no particles, the balls hidden).
          Sprites are `mask` BSDFs, blended by the `spritepass` integrator below; with
          -D sprites=false volpath (not path) path-traces them, passing through their
          transparent part without spending a bounce. -->
-    <default name="spp" value="16"/>
+    <default name="spp" value="64"/>
     <default name="width" value="320"/>
     <default name="height" value="180"/>
     <default name="time" value="12.5"/>
@@ -27,6 +27,7 @@
     <default name="max_depth" value="8"/>
     <default name="smoke_underside" value="0.55"/>
     <default name="smoke_octaves" value="4"/>
+    <default name="sprite_g" value="0.6"/>
     <default name="sprites" value="true"/>
 
     <!-- the sprites (splash, spray, smoke) are drawn as in the talk: lit once per particle
@@ -34,11 +35,16 @@
          renders everything else.  -D sprites=false path-traces the sprites as `mask`
          surfaces instead (slow and grainy: every path and shadow ray crosses them).
          Four octaves of multiple scattering with the darker underside: the pair that came
-         closest to the smoke as a path-traced volume (mi-gems validate -case fx_smoke). -->
+         closest to the smoke as a path-traced volume (the fx_smoke validation case);
+         forward scattering g = 0.6 (fx_smoke_backlit).  The blend takes 16 camera rays per
+         pixel (antialiasing only: it has no noise of its own); the sea, sky and ship take
+         the scene's 64 (their sky light is noisy below that). -->
     <integrator type="spritepass">
         <boolean name="enabled" value="$sprites"/>
         <integer name="octaves" value="$smoke_octaves"/>
+        <float name="g" value="$sprite_g"/>
         <integer name="light_samples" value="64"/>
+        <integer name="spp" value="16"/>
         <integrator type="volpath">
             <integer name="max_depth" value="$max_depth"/>
         </integrator>

@@ -234,6 +234,11 @@ def test_param_table_lists_everything():
 # ---------------------------------------------------------------- scenes
 @pytest.mark.parametrize("path", list_scenes(), ids=lambda p: p.name)
 def test_every_bundled_scene_loads(path):
+    """Every bundled scene is well-formed XML for any parser (no double hyphen inside a
+    comment: Mitsuba's parser lets it through, ElementTree, and with it load_scene's film
+    override, does not), declares spp, width and height, and loads."""
+    import xml.etree.ElementTree as ET
+    ET.parse(path)
     text = path.read_text()
     for d in ("spp", "width", "height"):
         assert f'<default name="{d}"' in text, f"{path.name} lacks <default name=\"{d}\">"

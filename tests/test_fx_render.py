@@ -142,3 +142,51 @@ def test_battle_scene_fires_splashes_and_hits():
     assert (np.array(p["fx_spray.sizes"]) > 0).sum() == spray.pool.count
     img = mi.render(scene, spp=1)
     assert np.all(np.isfinite(np.array(img)))
+
+
+def test_battle_smoke_volume_carries_every_puff(tmp_path):
+    """The battle track's ``smoke_volume`` option splats the smoke into a scene
+    ``gridvolume`` every frame (the reference form of the smoke inside the scene): the
+    grid's integral is the live puffs' total cross section (each puff's integral is its
+    cross section, the box holds them all), and a frame with the medium renders finite."""
+    path = SCENES_DIR / "clear_sailing_battle.xml"
+    lo, hi, res = [-60.0, 20.0, -10.0], [80.0, 130.0, 50.0], (28, 22, 12)
+    box = f"""
+    <shape type="cube" id="smoke_box">
+        <transform name="to_world"><scale x="{(hi[0]-lo[0])/2}" y="{(hi[1]-lo[1])/2}" z="{(hi[2]-lo[2])/2}"/>
+            <translate x="{(hi[0]+lo[0])/2}" y="{(hi[1]+lo[1])/2}" z="{(hi[2]+lo[2])/2}"/></transform>
+        <bsdf type="null"/>
+        <medium type="heterogeneous" name="interior">
+            <float name="albedo" value="0.9"/>
+            <volume type="gridvolume" name="sigma_t">
+                <transform name="to_world"><scale x="{hi[0]-lo[0]}" y="{hi[1]-lo[1]}" z="{hi[2]-lo[2]}"/>
+                    <translate x="{lo[0]}" y="{lo[1]}" z="{lo[2]}"/></transform>
+                <string name="filename" value="{tmp_path / 'zero.vol'}"/>
+            </volume>
+        </medium>
+    </shape>
+</scene>"""
+    grid = mi.VolumeGrid(np.zeros((res[2], res[1], res[0], 1), np.float32))
+    grid.write(str(tmp_path / "zero.vol"))
+    xml = tmp_path / "battle_volume.xml"
+    xml.write_text(path.read_text().replace("</scene>", box).replace('value="data/', f'value="{path.parent}/data/'))
+    decl = load_declaration(path)
+    decl["settle"] = 0.25
+    battle = next(s for s in decl["simulations"] if s["type"] == "battle")
+    key = "smoke_box.interior_medium.sigma_t.data"
+    battle["smoke_volume"] = {"parameter": key, "bbox": [lo, hi]}
+    scene = load_scene(str(xml), size=(16, 9), spp=1, tessellation="uniform", resolution=16)
+    seq = Sequence(scene, decl, fps=24)
+    track = next(t for t in seq.tracks if type(t).__name__ == "BattleTrack")
+    seq.advance_to(20)
+    seq.apply()
+    pool = track.pools["smoke"]
+    assert pool.count > 100
+    sigma, C, _, _ = track.smoke_fields()
+    a = pool.alive
+    P = pool.x[a]
+    assert np.all(P - 3.5 * sigma[a, None] > lo) and np.all(P + 3.5 * sigma[a, None] < hi)
+    g = np.array(seq.params[key])
+    cell = np.prod((np.array(hi) - np.array(lo)) / np.array(res))
+    assert g.sum() * cell == pytest.approx(C[a].sum(), rel=1e-3)
+    assert np.all(np.isfinite(np.array(mi.render(scene, spp=1))))

@@ -20,6 +20,9 @@ from above and a uniform sky.
   ``sprites_flat``: the same without the underside trick (underside 0); ``puff``: the
   plain Gaussian pattern (no billows); ``volume``: the reference's own estimator at low
   spp (what the error of the sprites costs against the truth, for time).
+* ``fx_smoke_backlit``: the same with the sun low behind the smoke and forward
+  scattering (HG g = 0.6) in the volume and in the pass (``composite_isotropic``: the
+  pass with g = 0, what ignoring the phase function costs).
 * ``fx_smoke_opacity`` (the coverage): the same puffs black on a white sky (albedo 0:
   the image is the transmittance exp(-tau)).  Reference: the exact transmittance of the
   sum of Gaussians, exp(-sum_i C_i / (2 pi s_i^2) exp(-b_i^2 / (2 s_i^2))) with b_i the
@@ -45,6 +48,8 @@ SEED = 18
 ALBEDO = 0.9
 WIND = (1.5, 4.0, 0.0)
 SUN = (0.25, 0.35, -0.9)      # direction of travel of the sun's light
+BACKLIT_SUN = (-0.1, -0.94, -0.33)   # fx_smoke_backlit: low, behind the smoke, towards the camera
+BACKLIT_G = 0.6                      # its Henyey-Greenstein asymmetry (forward scattering)
 SUN_IRRADIANCE = 3.0
 SKY = 0.35
 GRID = (96, 32, 48)
@@ -90,17 +95,19 @@ def _camera(P, width, height, spp):
                      "rfilter": {"type": "box"}, "pixel_format": "rgb"}}
 
 
-def _lights(lit: bool) -> dict:
+def _lights(lit: bool, sun=SUN) -> dict:
     if not lit:
         return {"sky": {"type": "constant", "radiance": 1.0}}
     return {"sky": {"type": "constant", "radiance": SKY},
-            "sun": {"type": "directional", "direction": list(SUN), "irradiance": SUN_IRRADIANCE}}
+            "sun": {"type": "directional", "direction": list(sun), "irradiance": SUN_IRRADIANCE}}
 
 
-def volume_dict(width, height, spp, lit=True, grid=GRID, max_depth=32) -> dict:
-    """The reference: the puffs as a heterogeneous medium (albedo 0 when not ``lit``)."""
+def volume_dict(width, height, spp, lit=True, grid=GRID, max_depth=32, sun=SUN, g=0.0) -> dict:
+    """The reference: the puffs as a heterogeneous medium (albedo 0 when not ``lit``),
+    isotropic or Henyey-Greenstein (``g``)."""
     import mitsuba as mi
     from mi_gems.fx.volume import box_transforms, splat
+    phase = {"type": "hg", "g": float(g)} if g else {"type": "isotropic"}
     P, s, C, _ = puffs()
     lo, hi = _bbox(P, s)
     g = splat(P, s, C, lo, hi, grid).astype(np.float32)
@@ -114,13 +121,13 @@ def volume_dict(width, height, spp, lit=True, grid=GRID, max_depth=32) -> dict:
                                             "to_world": mi.ScalarTransform4f(gm.tolist()),
                                             "filter_type": "trilinear"},
                                 "albedo": ALBEDO if lit else 0.0, "scale": 1.0,
-                                "phase": {"type": "isotropic"}}}}
-    d.update(_lights(lit))
+                                "phase": phase}}}
+    d.update(_lights(lit, sun))
     return d
 
 
 def sprites_dict(width, height, spp, lit=True, pattern="smoke", underside=0.55,
-                 max_depth=32, octaves=None) -> dict:
+                 max_depth=32, octaves=None, sun=SUN, g=0.0) -> dict:
     """The approximation: the scene's smoke sprites (``particles`` + ``sprite``); load it
     with :func:`load_sprites` (the particles are set through ``mi.traverse``).  With
     ``octaves`` (an int) the sprites are blended by the ``spritepass`` integrator with
@@ -139,14 +146,14 @@ def sprites_dict(width, height, spp, lit=True, pattern="smoke", underside=0.55,
     integrator = {"type": "volpath", "max_depth": max_depth}
     if octaves is not None:
         integrator = {"type": "spritepass", "octaves": int(octaves), "light_samples": 64,
-                      "nested": integrator}
+                      "g": float(g), "nested": integrator}
     d = {"type": "scene", "integrator": integrator,
          "camera": _camera(P, width, height, spp),
          "smoke": {"type": "particles", "capacity": n, "sensor": {"type": "ref", "id": "camera"},
                    "bsdf": {"type": "mask",
                             "opacity": {"type": "sprite", "pattern": pattern},
                             "material": shade}}}
-    d.update(_lights(lit))
+    d.update(_lights(lit, sun))
     return d
 
 
@@ -212,10 +219,10 @@ def _exact(size):
                     key=f"fx_smoke_T|{size}|{AGE}|{SEED}|{WIND}")
 
 
-def _volume(size, spp, lit=True, grid=GRID):
-    key = f"fx_smoke|{lit}|{size}|{grid}|{AGE}|{SEED}|{ALBEDO}|{WIND}|{SUN}|{SUN_IRRADIANCE}|{SKY}"
-    return Render(lambda: volume_dict(size[0], size[1], spp, lit, grid), spp=spp, size=size,
-                  key=key)
+def _volume(size, spp, lit=True, grid=GRID, sun=SUN, g=0.0):
+    key = f"fx_smoke|{lit}|{size}|{grid}|{AGE}|{SEED}|{ALBEDO}|{WIND}|{sun}|{SUN_IRRADIANCE}|{SKY}|{g}"
+    return Render(lambda: volume_dict(size[0], size[1], spp, lit, grid, sun=sun, g=g), spp=spp,
+                  size=size, key=key)
 
 
 def cases():
@@ -246,7 +253,31 @@ def cases():
                       job=SpriteJob(sz, s, lit=False, pattern="puff", octaves=1))
                 for s in (1,) + tuple(spps)]
 
+    def backlit_points(sz, spps):
+        bl = {"sun": BACKLIT_SUN, "g": BACKLIT_G}
+        out = [Point(family=fam, label=f"{fam} {s} spp", x={"spp": s},
+                     job=SpriteJob(sz, s, **{**bl, **kw}))
+               for fam, kw in (("composite", {"octaves": 4}),
+                               ("composite_isotropic", {"octaves": 4, "g": 0.0}),
+                               ("composite_flat", {"underside": 0.0, "octaves": 2}))
+               for s in (1,) + tuple(spps)]
+        out += [Point(family="sprites", label=f"sprites {s} spp", x={"spp": s},
+                      job=SpriteJob(sz, s, **bl)) for s in spps]
+        out += [Point(family="volume", label=f"volume {s} spp", x={"spp": s},
+                      job=_volume(sz, s, **bl)) for s in spps[:2]]
+        return out
+
     return [
+        Case(name="fx_smoke_backlit",
+             description="The smoke of fx_smoke with the sun low behind it (towards the camera) "
+                         "and forward scattering (Henyey-Greenstein g = 0.6) in the reference "
+                         "volume and in spritepass (composite_isotropic: the pass with g = 0); "
+                         "the path-traced sprites' sail BSDF has no phase function; reference "
+                         "1024 spp (quick: 128).",
+             reference=_volume(size, 1024, sun=BACKLIT_SUN, g=BACKLIT_G),
+             quick_reference=_volume(qsize, 128, sun=BACKLIT_SUN, g=BACKLIT_G),
+             points=backlit_points(size, (4, 16, 64)), quick_points=backlit_points(qsize, (4, 16)),
+             x_axis="time"),
         Case(name="fx_smoke",
              description="Powder smoke of one shot as the talk's sprites (particles + sprite "
                          "texture, darker underside; blended by spritepass, or path-traced "
