@@ -45,8 +45,13 @@
         <float name="g" value="$sprite_g"/>
         <integer name="light_samples" value="64"/>
         <integer name="spp" value="16"/>
-        <integrator type="volpath">
-            <integer name="max_depth" value="$max_depth"/>
+        <!-- the ship in the talk's four lights (sun with a depth-map shadow, sky, ambient,
+             the sea's light: `shiplight`); the sea and the sky path-traced.  A path-traced
+             ship shows the sun's glints off the sea on its sails as fireflies at 64 spp. -->
+        <integrator type="shiplight">
+            <integrator type="volpath">
+                <integer name="max_depth" value="$max_depth"/>
+            </integrator>
         </integrator>
     </integrator>
 
