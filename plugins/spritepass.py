@@ -87,6 +87,7 @@ import numpy as np
 from mi_gems.fx import composite as CP
 from mi_gems.fx.specs import spritepass_spec
 from mi_gems.params import ParamError, parse_props
+from mi_gems.post.integrator import find_nested
 from mi_gems.registry import register_plugin
 
 SPEC = spritepass_spec()
@@ -96,14 +97,10 @@ class SpritePass(mi.SamplingIntegrator):
     def __init__(self, props):
         super().__init__(props)
         p = parse_props("spritepass", props, SPEC, allow_objects=True)
-        inner = [v for v in p.values() if isinstance(v, mi.Integrator)]
-        others = [k for k, v in p.items() if isinstance(v, mi.Object) and not isinstance(v, mi.Integrator)]
-        if others:
-            raise ParamError("spritepass", others[0], "is a nested object that is not an integrator")
-        if len(inner) > 1:
-            raise ParamError("spritepass", "integrator", "takes one nested integrator")
-        self.nested = inner[0] if inner else mi.load_dict({"type": "volpath"})
-        self.p = {k: v for k, v in p.items() if not isinstance(v, mi.Object)}
+        objects = {k: v for k, v in p.items() if isinstance(v, mi.Object)}
+        self.nested = (find_nested("spritepass", objects)[1] if objects
+                       else mi.load_dict({"type": "volpath"}))
+        self.p = {k: v for k, v in p.items() if k not in objects}
         ids = [s.strip() for s in self.p["shapes"].split(",") if s.strip()]
         self.ids = ids or None
         self.last: dict = {}

@@ -174,6 +174,9 @@ def test_extreme_particles_stay_finite():
 def test_bad_parameters_give_one_line():
     with pytest.raises(Exception, match=r"spritepass: parameter 'octaves' = 0 is out of range \[1, 8\]"):
         mi.load_dict({"type": "spritepass", "octaves": 0})
+    with pytest.raises(Exception) as e:
+        mi.load_dict({"type": "spritepass", "a": {"type": "path"}, "b": {"type": "path"}})
+    assert one_line(e.value).startswith("spritepass: parameter 'integrator' needs exactly one")
     scene, _ = _scene(("sky",), n=1)
     integ = mi.load_dict({"type": "spritepass", "shapes": "smoke, spr"})
     with pytest.raises(Exception) as e:

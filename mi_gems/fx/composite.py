@@ -31,8 +31,9 @@ This module is that pass, on Mitsuba's ray tracer (the ``spritepass`` integrator
    channel becomes 1 - mean(T) (1 - alpha).
 
 What the pass leaves out, against a path-traced volume (:mod:`mi_gems.validation.case_fx`
-measures it): multiple scattering inside the smoke, the attenuation of light inside a
-puff itself (the talk's darker underside stands for it), light bounced off other surfaces
+measures it): multiple scattering beyond the octaves' approximation, the attenuation of
+light inside a puff itself and the variation of the light across a puff (it is taken at
+the centre; the talk's darker underside stands for it), light bounced off other surfaces
 onto the sprites (direct light only), sprites in reflections and the sprites' shadows on
 the scene.
 """
