@@ -31,6 +31,7 @@ Output (:mod:`mi_gems.report`): ``results.json``, ``report.html`` and a terminal
 """
 from __future__ import annotations
 
+import gc
 import importlib
 import inspect
 import itertools
@@ -163,7 +164,20 @@ class Case:
 # Running
 # ----------------------------------------------------------------------------------------
 def _job_image(job, repeats: int = 1) -> tuple[np.ndarray, dict]:
-    """Run an approximation job with warm-up; return (image, timing dict)."""
+    """Run an approximation job with warm-up; return (image, timing dict).  Afterwards
+    the job lets go of what it loaded (``release()``, when it has one) and the garbage is
+    collected: a scene left alive keeps its plugins in every later kernel's virtual calls,
+    which slows the points measured after it (seen: 0.15 s renders timed at 2-5 s)."""
+    try:
+        return _run_job(job, repeats)
+    finally:
+        release = getattr(job, "release", None)
+        if callable(release):
+            release()
+        gc.collect()
+
+
+def _run_job(job, repeats: int):
     if isinstance(job, Render):
         t0 = time.perf_counter()
         scene = job.load()

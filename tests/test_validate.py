@@ -313,3 +313,61 @@ def test_metrics_basics():
     nan = a.copy()
     nan[0, 0, 0] = np.nan
     assert np.isfinite(metrics.relmse(nan, a))
+
+
+def test_a_measured_point_leaves_no_scene_behind():
+    """A point's scene (a Render's, or one a job keeps and gives back with release())
+    is gone once the point is measured: a live scene keeps its plugins in every later
+    kernel's virtual calls and slows the points measured after it.  Watched through a
+    Python BSDF of the scene that counts its own deletion."""
+    import mitsuba as mi
+    from mi_gems.render import load_scene, render
+    made, gone = [], []
+
+    class Counted(mi.BSDF):
+        def __init__(self, props):
+            super().__init__(props)
+            self.m_flags = mi.BSDFFlags.DiffuseReflection | mi.BSDFFlags.FrontSide
+            made.append(1)
+
+        def eval(self, ctx, si, wo, active=True):
+            return mi.Color3f(0.1) * mi.Frame3f.cos_theta(wo)
+
+        def pdf(self, ctx, si, wo, active=True):
+            return mi.Float(0.0)
+
+        def sample(self, ctx, si, s1, s2, active=True):
+            return dr.zeros(mi.BSDFSample3f), mi.Color3f(0.0)
+
+        def traverse(self, cb):
+            pass
+
+        def __del__(self):
+            gone.append(1)
+
+    import drjit as dr
+    mi.register_bsdf("_mi_gems_counted", lambda props: Counted(props))
+
+    def scene_dict():
+        return {"type": "scene", "integrator": {"type": "path", "max_depth": 3},
+                "camera": {"type": "perspective", "film": {"type": "hdrfilm", "width": 8, "height": 6}},
+                "sky": {"type": "constant"},
+                "ball": {"type": "sphere", "to_world": mi.ScalarTransform4f().translate([0, 0, 4]),
+                         "bsdf": {"type": "_mi_gems_counted"}}}
+
+    class Keeps:
+        def __init__(self):
+            self.scene = None
+
+        def __call__(self):
+            if self.scene is None:
+                self.scene = load_scene(scene_dict())
+            return render(self.scene, spp=2)
+
+        def release(self):
+            self.scene = None
+
+    for job in (Keeps(), Render(scene_dict, spp=2, size=(8, 6))):
+        img, timing = validate._job_image(job, repeats=1)
+        assert np.all(np.isfinite(img)) and timing["time_s"] > 0
+        assert len(made) >= 1 and len(gone) == len(made), (made, gone)

@@ -188,6 +188,10 @@ class SpriteJob:
             self.scene = load_sprites(sprites_dict(self.size[0], self.size[1], self.spp, **self.kw))
         return render(self.scene, spp=self.spp)
 
+    def release(self):
+        """Drop the scene (the harness calls this once the point is measured)."""
+        self.scene = None
+
 
 def exact_transmittance(width: int, height: int, ss: int = 4, chunk: int = 4096) -> np.ndarray:
     """(height, width, 3) pixel averages of the exact transmittance of the puffs (``ss`` x
