@@ -3,7 +3,7 @@ sprites path-traced by volpath as ``mask`` surfaces (issue 18: the talk's speed)
 
 ``scenes_xml/clear_sailing_battle.xml`` advanced by its sequence to frame 26 (1.08 s: the
 splash, the smoke of three shots, keel spray and the debris all alive), rendered in one
-process, each kernel warmed up first, best of ``repeats``:
+process, each warmed up once, the median of ``repeats`` runs (``mi_gems.render.timed``):
 
 * ``composite``: the scene's integrator (``spritepass`` over volpath), with its per-stage
   times (the sprites' light, the nested render without the sprites, the blending);
@@ -24,20 +24,11 @@ from mi_gems.bench import benchmark
 FRAME = 26
 
 
-def _best(fn, repeats):
-    best = float("inf")
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
-
-
 @benchmark("sprites")
 def sprites(quick: bool = False) -> dict:
     from mi_gems.fx import composite as CP
     from mi_gems.paths import scene_path
-    from mi_gems.render import load_scene, render
+    from mi_gems.render import load_scene, render, timed
     from mi_gems.sim.sequence import Sequence, load_declaration
     size, spp, repeats = ((160, 90), 8, 2) if quick else ((320, 180), 16, 3)
     path = scene_path("clear_sailing_battle.xml")
@@ -59,9 +50,7 @@ def sprites(quick: bool = False) -> dict:
     jobs = {"composite": lambda: render(scene, spp=spp),
             "path_traced": lambda: render(scene, spp=spp, integrator=nested),
             "no_sprites": hidden}
-    for fn in jobs.values():            # warm-up: compile every kernel once
-        fn()
-    times = {k: _best(fn, repeats) for k, fn in jobs.items()}
+    times = {k: timed(fn, repeats)[1] for k, fn in jobs.items()}   # warm median
     render(scene, spp=spp)
     stages = {k: round(v, 4) for k, v in integ.last.items() if k.endswith("_s")}
     return {"frame": FRAME, "size": list(size), "spp": spp, "sim_s": round(sim_s, 3),
