@@ -80,7 +80,8 @@ Example (Python)::
 """
 from __future__ import annotations
 
-import drjit as dr
+import time
+
 import mitsuba as mi
 import numpy as np
 
@@ -106,7 +107,6 @@ class SpritePass(mi.SamplingIntegrator):
         self.last: dict = {}
 
     def render(self, scene, sensor=0, seed=0, spp=0, develop=True, evaluate=True):
-        import time
         sprites = CP.sprite_set(scene, self.ids)
         if self.ids:
             missing = sorted(set(self.ids) - {s.id() for s in sprites.shapes})
@@ -122,14 +122,11 @@ class SpritePass(mi.SamplingIntegrator):
         octaves = [(r ** k, r ** k, r ** k) for k in range(self.p["octaves"])]
         phi = CP.particle_radiance(scene, sprites, self.p["light_samples"], seed,
                                    self.p["max_layers"], octaves, self.p["g"])
-        dr.eval(phi)
-        dr.sync_thread()
         t1 = time.perf_counter()
         params = mi.traverse(scene)
         with CP.hidden(scene, sprites, params):
             beauty = np.array(self.nested.render(scene, sensor, seed, spp, develop, evaluate),
                               np.float32)
-        dr.sync_thread()
         t2 = time.perf_counter()
         size = sens.film().crop_size()
         ray = CP.camera_rays(sens, size, n, seed)

@@ -45,6 +45,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..jitutil import to_jit
+
 __all__ = ["SpriteSet", "sprite_set", "hidden", "particle_radiance", "hg", "sprite_layers",
            "camera_rays", "composite", "channels"]
 
@@ -95,7 +97,7 @@ def hidden(scene, sprites: SpriteSet, params=None):
     keys = [f"{s.id()}.sizes" for s in sprites.shapes]
     saved = [mi.Float(params[k]) for k in keys]
     for k, s in zip(keys, sprites.shapes):
-        params[k] = mi.Float(np.zeros(s.n, np.float32))
+        params[k] = to_jit(np.zeros(s.n), mi.Float)
     params.update()
     try:
         yield
@@ -120,9 +122,11 @@ def _live_particles(sprites: SpriteSet):
     return np.concatenate(idx), np.concatenate(P), np.concatenate(E)
 
 
-def _points(A):
+def _vec3(A, jit_type):
+    """``jit_type`` (Point3f, Color3f) of the columns of ``A`` (N, 3), uploaded through
+    :func:`mi_gems.jitutil.to_jit` (aligned: the same kernels whatever numpy's memory)."""
     import mitsuba as mi
-    return mi.Point3f(*(mi.Float(np.ascontiguousarray(A[:, i], np.float32)) for i in range(3)))
+    return jit_type(*(to_jit(A[:, i], mi.Float) for i in range(3)))
 
 
 def _shape_lookup(sprites: SpriteSet, si):
@@ -139,11 +143,10 @@ def _shape_lookup(sprites: SpriteSet, si):
     return is_sprite, base + si.prim_index // 2
 
 
-def _transparency(si, active):
+def _transparency(bsdf, si, active):
     """The BSDF's null transmission at the hit (1 - a mask's opacity), and whether the
     surface has a null component at all."""
     import mitsuba as mi
-    bsdf = si.bsdf()
     null = active & mi.has_flag(bsdf.flags(), mi.BSDFFlags.Null)
     t = bsdf.eval_null_transmission(si, null)
     return mi.Color3f(t), null
@@ -174,11 +177,11 @@ def particle_radiance(scene, sprites: SpriteSet, samples: int = 64, seed: int = 
     out = np.zeros((sprites.total, 3), np.float32)
     n, m = len(slots), max(int(samples), 2)    # (never a width-1 kernel)
     if n == 0:
-        return mi.Color3f(*(mi.Float(np.zeros(sprites.total, np.float32)) for _ in range(3)))
+        return _vec3(out, mi.Color3f)
     idx = dr.arange(mi.UInt32, n * m)
     j = idx // m
-    centre = dr.gather(mi.Point3f, _points(P), j)
-    view = dr.normalize(dr.gather(mi.Point3f, _points(E), j) - centre)
+    centre = dr.gather(mi.Point3f, _vec3(P, mi.Point3f), j)
+    view = dr.normalize(dr.gather(mi.Point3f, _vec3(E, mi.Point3f), j) - centre)
     live = mi.Bool(True)
     rng = mi.PCG32(n * m, idx, dr.opaque(mi.UInt64, int(seed) * 2 + 1))
     it = dr.zeros(mi.Interaction3f, n * m)
@@ -209,7 +212,7 @@ def particle_radiance(scene, sprites: SpriteSet, samples: int = 64, seed: int = 
         r.maxt = remaining
         si = scene.ray_intersect(r, active)
         hit = active & si.is_valid()
-        t, null = _transparency(si, hit)
+        t, null = _transparency(si.bsdf(), si, hit)
         step = dr.select(null, -dr.log(dr.maximum(t, 1e-30)), dr.inf)
         tau = dr.select(hit, tau + step, tau)
         go_on = hit & null & (left(tau) > SHADOW_CUTOFF)
@@ -227,7 +230,7 @@ def particle_radiance(scene, sprites: SpriteSet, samples: int = 64, seed: int = 
     # one by one once evaluated (converting the Color3f whole would launch a kernel with
     # its size baked in, a new one whenever the number of live particles changes)
     out[slots] = channels(contrib).reshape(n, m, 3).mean(axis=1)
-    return mi.Color3f(*(mi.Float(np.ascontiguousarray(out[:, k])) for k in range(3)))
+    return _vec3(out, mi.Color3f)
 
 
 def camera_rays(sensor, size, rays_per_pixel: int, seed: int = 0):
@@ -274,8 +277,8 @@ def sprite_layers(scene, sprites: SpriteSet, radiance, ray, seed: int = 0,
         hit = active & si.is_valid()
         is_sprite, k = _shape_lookup(sprites, si)
         is_sprite &= hit
-        t, null = _transparency(si, hit)
         bsdf = si.bsdf()
+        t, null = _transparency(bsdf, si, hit)
         up = mi.Vector3f(0.0, 0.0, dr.select(si.wi.z >= 0.0, 1.0, -1.0))
         ar = (bsdf.eval(ctx, si, up, is_sprite) + bsdf.eval(ctx, si, -up, is_sprite)) * math.pi
         S = dr.gather(mi.Color3f, radiance, k, is_sprite)
