@@ -229,46 +229,51 @@ def _volume(size, spp, lit=True, grid=GRID, sun=SUN, g=0.0):
                   size=size, key=key)
 
 
+def _points(family, spps, job, label="{family} {spp} spp"):
+    """One point of ``family`` per sample count: ``job(spp)`` measured, x = spp."""
+    return [Point(family=family, label=label.format(family=family, spp=s), x={"spp": s},
+                  job=job(s)) for s in spps]
+
+
+def _sprites(family, sz, spps, **kw):
+    return _points(family, spps, lambda s: SpriteJob(sz, s, **kw))
+
+
 def cases():
     size, qsize = (192, 96), (96, 48)
+    # the talk's way: lit once per particle, blended over the frame (spritepass), from one
+    # ray per pixel up
+    composites = (("composite", {"octaves": 4}),
+                  ("composite_flat", {"underside": 0.0, "octaves": 2}))
 
     def shade_points(sz, spps):
         out = []
         for fam, kw in (("sprites", {}), ("sprites_flat", {"underside": 0.0}),
                         ("puff", {"pattern": "puff"})):
-            out += [Point(family=fam, label=f"{fam} {s} spp", x={"spp": s},
-                          job=SpriteJob(sz, s, **kw)) for s in spps]
-        out += [Point(family="volume", label=f"volume {s} spp", x={"spp": s},
-                      job=_volume(sz, s)) for s in spps[:2]]
-        # the talk's way: lit once per particle, blended over the frame (spritepass)
-        for fam, kw in (("composite", {"octaves": 4}),
-                        ("composite_flat", {"underside": 0.0, "octaves": 2})):
-            out += [Point(family=fam, label=f"{fam} {s} spp", x={"spp": s},
-                          job=SpriteJob(sz, s, **kw)) for s in (1,) + tuple(spps)]
+            out += _sprites(fam, sz, spps, **kw)
+        out += _points("volume", spps[:2], lambda s: _volume(sz, s))
+        for fam, kw in composites:
+            out += _sprites(fam, sz, (1,) + tuple(spps), **kw)
         return out
 
     def cover_points(sz, spps):
-        return [Point(family=fam, label=f"{fam} {s} spp", x={"spp": s},
-                      job=SpriteJob(sz, s, lit=False, pattern=pat))
-                for fam, pat in (("puff", "puff"), ("smoke", "smoke")) for s in spps] + [
-                Point(family="volume", label=f"volume {s} spp", x={"spp": s},
-                      job=_volume(sz, s, lit=False)) for s in spps] + [
-                Point(family="composite", label=f"composite puff {s} spp", x={"spp": s},
-                      job=SpriteJob(sz, s, lit=False, pattern="puff", octaves=1))
-                for s in (1,) + tuple(spps)]
+        out = []
+        for fam, pat in (("puff", "puff"), ("smoke", "smoke")):
+            out += _sprites(fam, sz, spps, lit=False, pattern=pat)
+        out += _points("volume", spps, lambda s: _volume(sz, s, lit=False))
+        out += _points("composite", (1,) + tuple(spps),
+                       lambda s: SpriteJob(sz, s, lit=False, pattern="puff", octaves=1),
+                       label="composite puff {spp} spp")
+        return out
 
     def backlit_points(sz, spps):
         bl = {"sun": BACKLIT_SUN, "g": BACKLIT_G}
-        out = [Point(family=fam, label=f"{fam} {s} spp", x={"spp": s},
-                     job=SpriteJob(sz, s, **{**bl, **kw}))
-               for fam, kw in (("composite", {"octaves": 4}),
-                               ("composite_isotropic", {"octaves": 4, "g": 0.0}),
-                               ("composite_flat", {"underside": 0.0, "octaves": 2}))
-               for s in (1,) + tuple(spps)]
-        out += [Point(family="sprites", label=f"sprites {s} spp", x={"spp": s},
-                      job=SpriteJob(sz, s, **bl)) for s in spps]
-        out += [Point(family="volume", label=f"volume {s} spp", x={"spp": s},
-                      job=_volume(sz, s, **bl)) for s in spps[:2]]
+        out = []
+        for fam, kw in (composites[0], ("composite_isotropic", {"octaves": 4, "g": 0.0}),
+                        composites[1]):
+            out += _sprites(fam, sz, (1,) + tuple(spps), **{**bl, **kw})
+        out += _sprites("sprites", sz, spps, **bl)
+        out += _points("volume", spps[:2], lambda s: _volume(sz, s, **bl))
         return out
 
     return [
