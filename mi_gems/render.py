@@ -245,6 +245,7 @@ class KernelStats:
     backend_ms: float = 0.0     # backend compilation of every launched kernel
     max_ops: int = 0            # IR operations of the largest kernel (the megakernel)
     hashes: set = field(default_factory=set)
+    launch_hashes: list = field(default_factory=list)   # every launch's hash, in order
 
     def as_dict(self) -> dict:
         return {"launched": self.launched, "compiled": self.compiled,
@@ -268,6 +269,7 @@ def kernel_stats():
                 continue
             ks.launched += 1
             ks.hashes.add(k.get("hash"))
+            ks.launch_hashes.append(str(k.get("hash")))
             codegen, backend = float(k.get("codegen_time", 0.0)), float(k.get("backend_time", 0.0))
             ks.codegen_ms += codegen
             ks.backend_ms += backend

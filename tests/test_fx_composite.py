@@ -19,7 +19,7 @@ from mi_gems.errors import one_line
 from mi_gems.fx import composite as CP
 from mi_gems.fx.laws import PUFF_HALF_WIDTH
 from mi_gems.jitutil import to_jit
-from mi_gems.render import load_scene, render
+from mi_gems.render import kernel_stats, load_scene, render
 from mi_gems.validation import case_fx as C
 
 SUN_TOWARDS = np.array([0.0, -1.0, 0.0])        # the sun behind the camera, on its axis
@@ -198,15 +198,9 @@ def _frames_recompile_nothing():
         params.update()
         gc.collect()
         dr.sync_thread()
-        dr.set_flag(dr.JitFlag.KernelHistory, True)
-        dr.kernel_history_clear()
-        try:
+        with kernel_stats() as ks:
             img = render(scene, spp=2, seed=f)
-            dr.sync_thread()
-            hashes.append(sorted(str(k["hash"]) for k in dr.kernel_history()
-                                 if k["type"] == dr.KernelType.JIT))
-        finally:
-            dr.set_flag(dr.JitFlag.KernelHistory, False)
+        hashes.append(sorted(ks.launch_hashes))
         assert np.all(np.isfinite(img))
     assert hashes[1] == hashes[2] == hashes[3] == hashes[4], hashes
 

@@ -15,7 +15,7 @@ import mitsuba as mi
 import mi_gems  # noqa: F401
 from mi_gems.jitutil import to_jit
 from mi_gems.paths import SCENES_DIR
-from mi_gems.render import load_scene, render
+from mi_gems.render import kernel_stats, load_scene, render
 from mi_gems.sim.sequence import Sequence, load_declaration
 from mi_gems.validation import case_fx as C
 
@@ -71,16 +71,10 @@ def _frames_through_traverse():
         params["deb.orientations"] = to_jit(q / np.linalg.norm(q, axis=1, keepdims=True), mi.Float)
         gc.collect()                      # no finalizer of an earlier test inside the record
         dr.sync_thread()
-        dr.set_flag(dr.JitFlag.KernelHistory, True)
-        dr.kernel_history_clear()
-        try:
+        with kernel_stats() as ks:
             params.update()
             img = np.array(mi.render(scene, spp=2, seed=f))
-            dr.sync_thread()
-            hashes.append(sorted(str(k["hash"]) for k in dr.kernel_history()
-                                 if k["type"] == dr.KernelType.JIT))
-        finally:
-            dr.set_flag(dr.JitFlag.KernelHistory, False)
+        hashes.append(sorted(ks.launch_hashes))
         assert hashes[-1]
         assert np.all(np.isfinite(img))
         frames.append(img)
