@@ -93,7 +93,6 @@ class Particles(mi.Mesh):
         base, sensor = mesh_children(props)
         n = self.n = p["capacity"]
         self.sprites = p["kind"] == "sprites"
-        self.particle_sprites = self.sprites       # drawn by the spritepass integrator
         if self.sprites and sensor is None:
             raise ParamError("particles", "sensor", "is required for kind='sprites' "
                              "(the camera the sprites face): <ref id=\"camera\" name=\"sensor\"/>")
@@ -123,6 +122,11 @@ class Particles(mi.Mesh):
         self._params = mi.traverse(self)
         self._params["faces"] = to_jit(faces, mi.UInt32)
         self._rebuild()
+
+    @property
+    def particle_sprites(self) -> bool:
+        """Whether these are camera-facing sprites (what the spritepass integrator blends)."""
+        return self.sprites
 
     def eye(self) -> np.ndarray:
         M = np.array(self._sensor.world_transform().matrix, np.float64).reshape(4, 4)

@@ -31,8 +31,8 @@
     <default name="sprites" value="true"/>
 
     <!-- the sprites (splash, spray, smoke) are drawn as in the talk: lit once per particle
-         and alpha-blended over the frame (`spritepass`, mi_gems.fx.composite); volpath
-         renders everything else.  -D sprites=false path-traces the sprites as `mask`
+         and alpha-blended over the frame (`spritepass`, mi_gems.fx.composite); the nested
+         integrators below render everything else.  -D sprites=false path-traces the sprites as `mask`
          surfaces instead (slow and grainy: every path and shadow ray crosses them).
          Four octaves of multiple scattering with the darker underside: the pair that came
          closest to the smoke as a path-traced volume (the fx_smoke validation case);
